@@ -1,0 +1,121 @@
+"""Sway dynamics of the grapple, eqs. 10-11, as xdot = f(x, u, params).
+
+State (eq. 23) x = [th1, th1', th2, th2', th3, th3', d4, d4', th5, th5', th6, th6'],
+input (eq. 24) u = [th1'', th2'', th3'', d4''].
+
+The actuated joints are pure double integrators (their accelerations are the
+inputs); the grapple angles obey eqs. 10-11, which are linear in th5'' and th6''
+and, because the two pendulum directions are orthogonal (dr_m/dth5 . dr_m/dth6
+= 0), decoupled in them: each equation is solved for its own acceleration.
+The boom-tip accelerations x_bt'', y_bt'', z_bt'' are the second time
+derivatives of eqs. 1-3, taken by autodiff (`boom_tip_velocity_acceleration`).
+
+Sign conventions and damping form under which eqs. 10-11 are exactly the
+Euler-Lagrange equations of the two point masses (checked in
+tests/test_dynamics.py against an independent autodiff Lagrangian):
+
+* z_0 points up and gravity is -g z_0 (hence the "+g" beside z_bt'');
+* th5 is the rotation of F_G5 from F_C1 about the **-y** axis of F_C1, so a
+  positive th5 swings the grapple towards +x_C1 (eq. 4: x = l3 sin th5);
+* th6 is the rotation of F_G6 from F_G5 about x_G5, positive towards +y_C1
+  (eq. 5);
+* each equation reads  d/dt(dT/dq') - dT/dq + dV/dq = -b q'  for q = th5, th6,
+  i.e. the viscous damper b5 acts on th5 measured from F_C1 (a frame that turns
+  only with th1, not with the boom), and b6 on th6 relative to F_G5. A physical
+  hinge fixed to the boom tip would damp the angle relative to the tip's full
+  orientation instead; the paper's form is the one used here.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .kinematics import boom_tip_velocity_acceleration
+from .params import CraneParams
+
+__all__ = ["dynamics", "sway_accelerations", "split_state"]
+
+
+def split_state(x):
+    """Split a state of eq. 23 into (q, qd, th5, th5d, th6, th6d); q and qd shape (4,)."""
+    q = x[jnp.array([0, 2, 4, 6])]
+    qd = x[jnp.array([1, 3, 5, 7])]
+    return q, qd, x[8], x[9], x[10], x[11]
+
+
+def sway_accelerations(x, u, params: CraneParams):
+    """th5'' and th6'' from eqs. 10 and 11.
+
+    Args:
+      x: state, shape (12,) (eq. 23).
+      u: joint accelerations, shape (4,) (eq. 24).
+      params: crane parameters.
+
+    Returns:
+      (th5_ddot, th6_ddot), scalars.
+    """
+    p = params
+    q, qd, th5, th5d, th6, th6d = split_state(x)
+    th1d, th1dd = qd[0], u[0]
+    _, acc = boom_tip_velocity_acceleration(q, qd, u, p)
+    xdd, ydd, zdd = acc[0], acc[1], acc[2]
+
+    c1, s1 = jnp.cos(q[0]), jnp.sin(q[0])
+    c5, s5 = jnp.cos(th5), jnp.sin(th5)
+    c6, s6 = jnp.cos(th6), jnp.sin(th6)
+    l3 = p.l1 + p.l2 * c6
+
+    # eq. 10, every term but the th5'' ones moved to the left-hand side.
+    rest5 = (
+        (p.m0 * p.l0 + p.m * l3) * (c5 * c1 * xdd + c5 * s1 * ydd + s5 * (zdd + p.g))
+        - p.m0 * p.l0 * p.l0 * s5 * c5 * th1d**2
+        + p.m
+        * l3
+        * (
+            -2.0 * p.l2 * s6 * th5d * th6d
+            - p.l2 * c5 * s6 * th1dd
+            - l3 * s5 * c5 * th1d**2
+            - 2.0 * p.l2 * c5 * c6 * th1d * th6d
+        )
+    )
+    inertia5 = p.m0 * p.l0**2 + p.m * l3**2
+    th5dd = -(p.b5 * th5d + rest5) / inertia5
+
+    # eq. 11, likewise.
+    rest6 = p.m * p.l2 * (
+        xdd * (-c6 * s1 - s5 * s6 * c1)
+        + ydd * (c6 * c1 - s5 * s6 * s1)
+        + c5 * s6 * (zdd + p.g)
+        + s5 * (p.l1 * c6 + p.l2) * th1dd
+        + s6 * (p.l1 - l3 * c5**2) * th1d**2
+        + l3 * s6 * th5d**2
+        + 2.0 * l3 * c5 * c6 * th1d * th5d
+    )
+    inertia6 = p.m * p.l2**2
+    th6dd = -(p.b6 * th6d + rest6) / inertia6
+    return th5dd, th6dd
+
+
+def dynamics(x, u, params: CraneParams = CraneParams()):
+    """The crane-and-grapple ODE xdot = f(x, u, params) (eqs. 10, 11, 23, 24).
+
+    Args:
+      x: state, shape (12,), ordered as eq. 23.
+      u: joint accelerations, shape (4,), ordered as eq. 24.
+      params: crane parameters (a pytree; may be traced or batched by vmap).
+
+    Returns:
+      xdot, shape (12,).
+
+    >>> import jax.numpy as jnp, jaxdp
+    >>> x = jnp.zeros(12).at[8].set(0.1)      # grapple displaced by 0.1 rad in th5
+    >>> float(jaxdp.dynamics(x, jnp.zeros(4), jaxdp.CraneParams())[9]) < 0  # swings back
+    True
+    """
+    th5dd, th6dd = sway_accelerations(x, u, params)
+    return jnp.stack(
+        [
+            x[1], u[0], x[3], u[1], x[5], u[2], x[7], u[3],
+            x[9], th5dd, x[11], th6dd,
+        ]  # fmt: skip
+    )

@@ -1,0 +1,71 @@
+"""Physical parameters of the forwarder crane and grapple (Tigercat 1075C).
+
+DH constants come from the table of Fig. 1 of the seed paper, grapple constants
+from its Table I. Joint ranges are not in the paper: they are assumptions for a
+crane of this size (see `CraneParams`), chosen to contain the paper's maneuvers
+A, B and C (Table II) with margin.
+
+`CraneParams` is a NamedTuple, hence a pytree: every field can be traced, and a
+batch of cranes (one payload mass per maneuver, say) is made with `jax.vmap`
+over ``params._replace(m=masses)`` with the `in_axes` prefix
+``jax.tree.map(lambda _: None, CraneParams())._replace(m=0)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+__all__ = ["CraneParams", "JOINT_NAMES", "SWAY_NAMES", "STATE_NAMES", "INPUT_NAMES"]
+
+_DEG = math.pi / 180.0
+
+#: Actuated joints, in the order of the input vector (eq. 24).
+JOINT_NAMES = ("th1", "th2", "th3", "d4")
+#: Passive grapple joints (sway angles).
+SWAY_NAMES = ("th5", "th6")
+#: State vector of eq. 23.
+STATE_NAMES = (
+    "th1", "th1_dot", "th2", "th2_dot", "th3", "th3_dot",
+    "d4", "d4_dot", "th5", "th5_dot", "th6", "th6_dot",
+)  # fmt: skip
+#: Input vector of eq. 24.
+INPUT_NAMES = ("th1_ddot", "th2_ddot", "th3_ddot", "d4_ddot")
+
+
+class CraneParams(NamedTuple):
+    """Crane geometry (Fig. 1), grapple properties (Table I) and joint ranges.
+
+    Units are SI: metres, kilograms, radians, seconds. All fields are pytree
+    leaves and may be traced or batched.
+
+    Attributes:
+      d1, a1, a2, a3, d4cte: DH constants of Fig. 1 [m].
+      l0: distance from the first passive joint to the point mass m0 [m].
+      l1: distance between the two passive joints [m].
+      l2: distance from the second passive joint to the point mass m [m].
+      m0: mass of the first grapple link (point MC0) [kg].
+      m: mass of the rest of the grapple, rotator, claws and any logs held
+        (point MC) [kg]. This is the field to vary for a payload.
+      b5, b6: viscous damping of the passive joints [N m s/rad].
+      g: gravitational acceleration [m/s^2].
+      joint_lower, joint_upper: ranges of (th1 [rad], th2 [rad], th3 [rad],
+        d4 [m]). Assumptions, not from the paper: slew +-180 deg, lift -45..85
+        deg, fold -160..60 deg, telescope 0..2.5 m extension beyond d4cte.
+    """
+
+    d1: float = 1.43
+    a1: float = 0.15
+    a2: float = 4.35
+    a3: float = 0.43
+    d4cte: float = 2.39
+    l0: float = 0.14
+    l1: float = 0.25
+    l2: float = 0.80
+    m0: float = 65.0
+    m: float = 495.0
+    b5: float = 200.0
+    b6: float = 250.0
+    g: float = 9.81
+    joint_lower: tuple = (-180.0 * _DEG, -45.0 * _DEG, -160.0 * _DEG, 0.0)
+    joint_upper: tuple = (180.0 * _DEG, 85.0 * _DEG, 60.0 * _DEG, 2.5)

@@ -1,0 +1,54 @@
+"""Discrete-time linearizations of the crane model along a trajectory (Section III-B).
+
+Two discretizations of the linearized ODE (eq. 30):
+
+* ``"euler"``: the paper's eq. 35, A_k = I + h df/dx, B_k = h df/du, with the
+  Jacobians of f taken by `jax.jacfwd` at (x_k, u_k);
+* ``"rk4"``: the exact Jacobians of one zero-order-hold RK4 step
+  x_{k+1} = F(x_k, u_k) (the map used by `jaxdp.sim.simulate`), again by
+  `jax.jacfwd`. Its linear model is consistent with the nonlinear rollout to
+  fourth order in h, so far fewer steps give the same plan quality.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .crane.dynamics import dynamics
+from .crane.params import CraneParams
+from .sim import rk4_step
+
+__all__ = ["DISCRETIZATIONS", "continuous_jacobians", "linearize"]
+
+DISCRETIZATIONS = ("euler", "rk4")
+
+
+def continuous_jacobians(x, u, params: CraneParams):
+    """df/dx, shape (12, 12), and df/du, shape (12, 4), at one point (eq. 30)."""
+    return jax.jacfwd(dynamics, argnums=(0, 1))(x, u, params)
+
+
+def linearize(xs, us, h, params: CraneParams, discretization: str = "rk4", substeps: int = 1):
+    """A_k and B_k along a trajectory.
+
+    Args:
+      xs: states, shape (N + 1, 12) (the last one is not used) or (N, 12).
+      us: inputs, shape (N, 4).
+      h: step [s], scalar, may be traced.
+      params: crane parameters.
+      discretization: "euler" (eq. 35) or "rk4" (Jacobian of the RK4 step).
+      substeps: RK4 substeps per step, as in the rollout being linearized.
+
+    Returns:
+      (A, B), shapes (N, 12, 12) and (N, 12, 4).
+    """
+    xs = xs[: us.shape[0]]
+    if discretization == "euler":
+        fx, fu = jax.vmap(continuous_jacobians, in_axes=(0, 0, None))(xs, us, params)
+        eye = jnp.eye(xs.shape[-1], dtype=xs.dtype)
+        return eye + h * fx, h * fu  # eq. 35
+    if discretization == "rk4":
+        step = lambda x, u: rk4_step(x, u, h, params, substeps)
+        return jax.vmap(jax.jacfwd(step, argnums=(0, 1)))(xs, us)
+    raise ValueError(f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}")

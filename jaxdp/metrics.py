@@ -1,0 +1,110 @@
+"""Quality measures of a planned maneuver, on the nonlinear model.
+
+Residual sway (the paper's measure, Section IV): the maximum of |th5| and of
+|th6| over [tf, tf + 6 s], with the crane held still at the pose it reached
+at tf (`jaxdp.sim.simulate_hold`). Also the peak joint rates and
+accelerations of the plan and its terminal joint error.
+
+The plan's held inputs are re-simulated here with `substeps` RK4 steps per
+plan step, independently of how the planner simulated them, so plans made
+with different N or discretizations are compared on the same footing.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .crane.params import CraneParams
+from .maneuvers import Maneuver, initial_state
+from .sim import simulate, simulate_hold
+
+__all__ = ["Metrics", "Trajectory", "evaluate", "default_substeps", "HOLD_TIME"]
+
+HOLD_TIME = 6.0  # s, the paper's residual-sway window
+_Q = jnp.array([0, 2, 4, 6])
+_QD = jnp.array([1, 3, 5, 7])
+
+
+class Metrics(NamedTuple):
+    """Measures of one maneuver (SI units, radians).
+
+    Attributes:
+      residual_sway: max |th5| and max |th6| over [tf, tf + hold], shape (2,).
+      peak_velocity: max |joint rate| over [0, tf], per joint, shape (4,).
+      peak_acceleration: max |joint acceleration| over [0, tf], shape (4,).
+      terminal_joint_error: |q(tf) - qf| per joint, shape (4,).
+      terminal_joint_rate: |qd(tf)| per joint (the crane is then stopped), shape (4,).
+      finite: whether the simulation stayed finite.
+    """
+
+    residual_sway: jnp.ndarray
+    peak_velocity: jnp.ndarray
+    peak_acceleration: jnp.ndarray
+    terminal_joint_error: jnp.ndarray
+    terminal_joint_rate: jnp.ndarray
+    finite: jnp.ndarray
+
+
+class Trajectory(NamedTuple):
+    """A simulated time history: times t, shape (T,), and states x, shape (T, 12)."""
+
+    t: jnp.ndarray
+    x: jnp.ndarray
+
+
+def default_substeps(tf: float, steps: int, max_dt: float = 1e-3) -> int:
+    """RK4 substeps per plan step so that the evaluation step is at most `max_dt` seconds."""
+    return max(1, math.ceil(float(tf) / steps / max_dt - 1e-9))
+
+
+def evaluate(
+    us,
+    maneuver: Maneuver,
+    params: CraneParams = CraneParams(),
+    substeps: int = 4,
+    hold_time: float = HOLD_TIME,
+    hold_steps: int = 1200,
+    hold_substeps: int = 2,
+):
+    """Simulate held inputs and measure the maneuver.
+
+    Args:
+      us: joint accelerations held over steps of tf / N, shape (N, 4).
+      maneuver: the maneuver (start state, goal, tf).
+      params: crane parameters.
+      substeps: RK4 steps per plan step over [0, tf] (static).
+      hold_time: residual window after tf [s].
+      hold_steps: samples in the window (static); the maximum is taken over them.
+      hold_substeps: RK4 steps per sample (static).
+
+    Returns:
+      (Metrics, Trajectory) with the trajectory over [0, tf + hold_time].
+    """
+    N = us.shape[0]
+    x0 = initial_state(maneuver).astype(us.dtype)
+    h = maneuver.tf / N
+    xs = simulate(x0, us, h, params, substeps)
+    hold = simulate_hold(xs[-1], hold_time, params, hold_steps, hold_substeps)
+    window = jnp.concatenate([xs[-1:, jnp.array([8, 10])], hold[:, jnp.array([8, 10])]], axis=0)
+    metrics = Metrics(
+        residual_sway=jnp.max(jnp.abs(window), axis=0),
+        peak_velocity=jnp.max(jnp.abs(xs[:, _QD]), axis=0),
+        peak_acceleration=jnp.max(jnp.abs(us), axis=0),
+        terminal_joint_error=jnp.abs(xs[-1, _Q] - maneuver.qf),
+        terminal_joint_rate=jnp.abs(xs[-1, _QD]),
+        finite=jnp.all(jnp.isfinite(xs)) & jnp.all(jnp.isfinite(hold)),
+    )
+    t = jnp.concatenate(
+        [
+            jnp.arange(N + 1, dtype=us.dtype) * h,
+            maneuver.tf + hold_time * jnp.arange(1, hold_steps + 1, dtype=us.dtype) / hold_steps,
+        ]
+    )
+    return metrics, Trajectory(t, jnp.concatenate([xs, hold], axis=0))
+
+
+evaluate_jit = jax.jit(evaluate, static_argnames=("substeps", "hold_steps", "hold_substeps"))

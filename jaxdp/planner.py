@@ -1,0 +1,335 @@
+"""Anti-sway trajectory planning by dynamic programming (Section III).
+
+Every method minimises, over the held joint accelerations u_0 .. u_{N-1},
+
+    Gamma = sum_k (w / 2) |u_k - r_k|^2 + (p / 2) |x_N - x_f|^2              (eq. 27)
+
+on the crane model, with h = tf / N, x_f the goal of eq. 25, and
+
+* effort weight w = 1 for ``effort="sum"`` (eq. 27 as printed: its meaning
+  changes with N, so p has to grow with N), or w = h for ``effort="integral"``
+  (the sum approximates (1/2) int |u - r|^2 dt, so one p serves every N);
+* reference r: the nominal quintic input for LNT and the iterated method (the
+  paper's DP runs on the deviation u* = u - u_bar, eqs. 33-34), zero for LCSI
+  (its DP runs on the absolute system of eq. 12).
+
+Methods:
+
+``"lnt"``       Linearization about the nominal trajectory (eqs. 30-37): the
+                quintic input is simulated on the nonlinear model, A_k and B_k
+                are taken along it, one DP pass gives u = u_bar + u*.
+``"lcsi"``      Linearization about the current states and inputs: A_k, B_k are
+                the Jacobians at the previous pass's trajectory (the quintic
+                first), used as the absolute model x_{k+1} = A_k x_k + B_k u_k
+                of eq. 12 (no affine term, as in the paper); `passes` passes.
+``"iterated"``  Beyond the paper: LNT repeated about the latest nonlinear
+                rollout (Gauss-Newton / iLQR), with a line search over the step
+                alpha on the true nonlinear cost, until the relative cost decrease is
+                below `tol` (at most `passes` iterations). The line search tries
+                both the open-loop step u_hat + alpha du (du from the linear model,
+                so the first iteration is never worse than LNT) and the closed-loop
+                one, and keeps the cheaper. It converges to a
+                stationary point of Gamma on the nonlinear model.
+
+The iterations run in a `lax.scan` of fixed length (converged iterations are
+masked), so the planner is differentiable end to end (unrolled) and vmappable.
+N (`steps`) is static; tf is traced, so a new tf never recompiles.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .crane.params import CraneParams
+from .linearize import DISCRETIZATIONS, linearize
+from .lqr import LQProblem, rollout_lq, solve_lq
+from .maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
+from .nominal import quintic_inputs
+from .sim import rk4_step, simulate
+
+__all__ = ["METHODS", "EFFORTS", "PlannerConfig", "Plan", "plan", "plan_quintic", "problem_cost"]
+
+METHODS = ("lnt", "lcsi", "iterated")
+EFFORTS = ("integral", "sum")
+_LINE_SEARCH = tuple(0.5**i for i in range(8))
+
+
+class PlannerConfig(NamedTuple):
+    """Static planner settings (hashable; changing one recompiles).
+
+    Attributes:
+      steps: number of DP steps N (h = tf / N). At least 2.
+      method: "lnt", "lcsi" or "iterated".
+      discretization: "rk4" (Jacobian of the RK4 step) or "euler" (eq. 35).
+      penalty: terminal penalty p of eq. 27 (> 0).
+      effort: "integral" (effort weighted by h) or "sum" (eq. 27 as printed).
+      passes: LCSI passes (default 4, as in the paper's Fig. 4), or the
+        iterated method's maximum iterations (default 8). Ignored by LNT.
+      substeps: RK4 substeps per step in the nominal simulation and rollouts.
+      tol: iterated method: stop when the relative cost decrease falls below it.
+    """
+
+    steps: int = 350
+    method: str = "iterated"
+    discretization: str = "rk4"
+    penalty: float = 1e6
+    effort: str = "integral"
+    passes: int | None = None
+    substeps: int = 1
+    tol: float = 1e-6
+
+    def validate(self) -> PlannerConfig:
+        """Raise ValueError naming the offending field; return self with defaults filled in."""
+        if self.passes is None:
+            default = {"lcsi": 4, "iterated": 8}.get(self.method, 1)
+            return self._replace(passes=default).validate()
+        if not isinstance(self.steps, (int, np.integer)) or self.steps < 2:
+            raise ValueError(f"steps (N) must be an integer >= 2, got {self.steps!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.discretization not in DISCRETIZATIONS:
+            raise ValueError(
+                f"discretization must be one of {DISCRETIZATIONS}, got {self.discretization!r}"
+            )
+        if not np.isfinite(self.penalty) or self.penalty <= 0:
+            raise ValueError(f"penalty must be a finite number > 0, got {self.penalty!r}")
+        if self.effort not in EFFORTS:
+            raise ValueError(f"effort must be one of {EFFORTS}, got {self.effort!r}")
+        if not isinstance(self.passes, (int, np.integer)) or self.passes < 1:
+            raise ValueError(f"passes must be an integer >= 1, got {self.passes!r}")
+        if not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
+        if not self.tol >= 0:
+            raise ValueError(f"tol must be >= 0, got {self.tol!r}")
+        return self
+
+
+class Plan(NamedTuple):
+    """A planned maneuver.
+
+    Attributes:
+      us: planned joint accelerations, held over each step, shape (N, 4).
+      xs: nonlinear rollout of `us` on the planning grid, shape (N + 1, 12).
+      nominal_us, nominal_xs: the quintic's input and its nonlinear rollout.
+      h: step tf / N [s].
+      cost: Gamma (eq. 27) of the nonlinear rollout after each pass, shape (passes,)
+        (for "lnt", one pass; for "iterated", entries after convergence repeat).
+      terminal_error: |x_N - x_f| of the nonlinear rollout after each pass.
+      iterations: passes taken (iterated: until converged).
+      converged: iterated: relative cost decrease fell below tol; LNT/LCSI: True.
+      finite: every value of the plan is finite.
+    """
+
+    us: jnp.ndarray
+    xs: jnp.ndarray
+    nominal_us: jnp.ndarray
+    nominal_xs: jnp.ndarray
+    h: jnp.ndarray
+    cost: jnp.ndarray
+    terminal_error: jnp.ndarray
+    iterations: jnp.ndarray
+    converged: jnp.ndarray
+    finite: jnp.ndarray
+
+
+def _effort_weight(h, config: PlannerConfig):
+    return h if config.effort == "integral" else jnp.ones_like(h)
+
+
+def problem_cost(xs, us, ref_us, x_goal, h, config: PlannerConfig):
+    """Gamma of eq. 27 for a trajectory: effort relative to `ref_us` plus terminal penalty."""
+    w = _effort_weight(h, config)
+    err = xs[-1] - x_goal
+    return 0.5 * w * jnp.sum((us - ref_us) ** 2) + 0.5 * config.penalty * err @ err
+
+
+def _deviation_problem(A, B, xs, us, ref_us, x_goal, h, config: PlannerConfig) -> LQProblem:
+    """LQ problem in dx = x - x_hat, du = u - u_hat about a rollout (x_hat, u_hat) (eqs. 33-37)."""
+    N, nx = A.shape[0], A.shape[1]
+    nu = B.shape[-1]
+    w = _effort_weight(h, config)
+    p = config.penalty
+    dtype = A.dtype
+    du_ref = us - ref_us
+    err = xs[-1] - x_goal  # x_N* - x_f* of eq. 37
+    return LQProblem(
+        A=A,
+        B=B,
+        c=jnp.zeros((N, nx), dtype),
+        Q=jnp.zeros((N, nx, nx), dtype),
+        R=jnp.zeros((N, nx, nu), dtype),
+        S=jnp.broadcast_to(w * jnp.eye(nu, dtype=dtype), (N, nu, nu)),
+        y=jnp.zeros((N, nx), dtype),
+        z=w * du_ref,
+        eta=0.5 * w * jnp.sum(du_ref**2, axis=-1),
+        QN=p * jnp.eye(nx, dtype=dtype),  # eq. 28
+        yN=p * err,
+        etaN=0.5 * p * err @ err,
+    )
+
+
+def _absolute_problem(A, B, x_goal, h, config: PlannerConfig) -> LQProblem:
+    """LQ problem of eqs. 12, 27, 28 in absolute x and u (the LCSI form)."""
+    N, nx = A.shape[0], A.shape[1]
+    nu = B.shape[-1]
+    w = _effort_weight(h, config)
+    p = config.penalty
+    dtype = A.dtype
+    return LQProblem(
+        A=A,
+        B=B,
+        c=jnp.zeros((N, nx), dtype),
+        Q=jnp.zeros((N, nx, nx), dtype),
+        R=jnp.zeros((N, nx, nu), dtype),
+        S=jnp.broadcast_to(w * jnp.eye(nu, dtype=dtype), (N, nu, nu)),
+        y=jnp.zeros((N, nx), dtype),
+        z=jnp.zeros((N, nu), dtype),
+        eta=jnp.zeros((N,), dtype),
+        QN=p * jnp.eye(nx, dtype=dtype),
+        yN=-p * x_goal,  # eq. 28
+        etaN=0.5 * p * x_goal @ x_goal,
+    )
+
+
+def _nominal(m: Maneuver, params: CraneParams, config: PlannerConfig):
+    N = config.steps
+    h = m.tf / N
+    x0 = initial_state(m)
+    ubar = quintic_inputs(m.q0, m.qf, m.tf, N).astype(x0.dtype)
+    xbar = simulate(x0, ubar, h, params, config.substeps)
+    return h, x0, ubar, xbar
+
+
+def _closed_loop_rollout(x0, xs_hat, us_hat, K, k, alpha, h, params, substeps):
+    """Nonlinear forward pass u = u_hat + alpha k + K (x - x_hat)."""
+
+    def body(x, stage):
+        x_hat, u_hat, K_, k_ = stage
+        u = u_hat + alpha * k_ + K_ @ (x - x_hat)
+        x_next = rk4_step(x, u, h, params, substeps)
+        return x_next, (x_next, u)
+
+    _, (xs, us) = jax.lax.scan(body, x0, (xs_hat[:-1], us_hat, K, k))
+    return jnp.concatenate([x0[None], xs], axis=0), us
+
+
+def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
+    h, x0, ubar, xbar = _nominal(m, params, config)
+    x_goal = goal_state(m).astype(x0.dtype)
+    lin = lambda xs, us: linearize(xs, us, h, params, config.discretization, config.substeps)
+    terminal_error = lambda xs: jnp.linalg.norm(xs[-1] - x_goal)
+
+    if config.method == "lnt":
+        A, B = lin(xbar, ubar)
+        prob = _deviation_problem(A, B, xbar, ubar, ubar, x_goal, h, config)
+        _, dus = rollout_lq(solve_lq(prob), prob, jnp.zeros_like(x0))  # x_1* = 0 (eq. 36)
+        us = ubar + dus
+        xs = simulate(x0, us, h, params, config.substeps)
+        cost = problem_cost(xs, us, ubar, x_goal, h, config)[None]
+        err = terminal_error(xs)[None]
+        iterations, converged = jnp.array(1), jnp.array(True)
+
+    elif config.method == "lcsi":
+
+        def lcsi_pass(carry, _):
+            xs_hat, us_hat = carry
+            A, B = lin(xs_hat, us_hat)
+            prob = _absolute_problem(A, B, x_goal, h, config)
+            _, us = rollout_lq(solve_lq(prob), prob, x0)
+            xs = simulate(x0, us, h, params, config.substeps)
+            zero_ref = jnp.zeros_like(us)
+            out = (problem_cost(xs, us, zero_ref, x_goal, h, config), terminal_error(xs))
+            return (xs, us), out
+
+        (xs, us), (cost, err) = jax.lax.scan(lcsi_pass, (xbar, ubar), None, length=config.passes)
+        iterations, converged = jnp.array(config.passes), jnp.array(True)
+
+    else:  # iterated LNT
+
+        alphas = jnp.asarray(_LINE_SEARCH, x0.dtype)
+
+        def iteration(carry, _):
+            xs_hat, us_hat, J, done, count = carry
+            A, B = lin(xs_hat, us_hat)
+            prob = _deviation_problem(A, B, xs_hat, us_hat, ubar, x_goal, h, config)
+            sol = solve_lq(prob)
+            # Line search over two forward passes: open loop u_hat + alpha du (du from the
+            # linear model, as in LNT; robust far from the optimum) and closed loop
+            # u_hat + alpha k + K (x - x_hat) (iLQR; faster near it). Keep the cheapest.
+            _, dus = rollout_lq(sol, prob, jnp.zeros_like(x0))
+            open_us = us_hat[None] + alphas[:, None, None] * dus[None]
+            open_xs = jax.vmap(lambda u: simulate(x0, u, h, params, config.substeps))(open_us)
+            closed_xs, closed_us = jax.vmap(
+                lambda a: _closed_loop_rollout(
+                    x0, xs_hat, us_hat, sol.K, sol.k, a, h, params, config.substeps
+                )
+            )(alphas)
+            trial_xs = jnp.concatenate([open_xs, closed_xs], axis=0)
+            trial_us = jnp.concatenate([open_us, closed_us], axis=0)
+            cost_of = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config)
+            Js = jax.vmap(cost_of)(trial_xs, trial_us)
+            Js = jnp.where(jnp.isfinite(Js), Js, jnp.inf)
+            best = jnp.argmin(Js)
+            accept = (Js[best] < J) & ~done
+            xs_new = jnp.where(accept, trial_xs[best], xs_hat)
+            us_new = jnp.where(accept, trial_us[best], us_hat)
+            J_new = jnp.where(accept, Js[best], J)
+            small = (J - J_new) <= config.tol * jnp.abs(J)
+            done_new = done | small
+            count_new = count + jnp.where(done, 0, 1)
+            return (xs_new, us_new, J_new, done_new, count_new), (J_new, terminal_error(xs_new))
+
+        J0 = problem_cost(xbar, ubar, ubar, x_goal, h, config)
+        init = (xbar, ubar, J0, jnp.array(False), jnp.array(0))
+        (xs, us, _, converged, iterations), (cost, err) = jax.lax.scan(
+            iteration, init, None, length=config.passes
+        )
+
+    finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
+    return Plan(us, xs, ubar, xbar, h, cost, err, iterations, converged, finite)
+
+
+_plan_jit = jax.jit(_plan_impl, static_argnames=("config",))
+
+
+def _is_concrete(tree) -> bool:
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(tree))
+
+
+def plan(
+    maneuver: Maneuver, params: CraneParams = CraneParams(), config: PlannerConfig = PlannerConfig()
+) -> Plan:
+    """Plan an anti-sway trajectory for one maneuver (jitted; vmap it for a batch).
+
+    Args:
+      maneuver: start, goal, tf and initial sway (`jaxdp.maneuver("A")`, say).
+      params: crane parameters; any field may be traced or batched.
+      config: static planner settings (`PlannerConfig`).
+
+    Returns:
+      A `Plan`. With concrete inputs the maneuver and config are validated
+      first (ValueError naming the parameter); under `jax.vmap`/`jax.jit` only
+      the static config is, and `Plan.finite` flags a failed case.
+
+    >>> import jaxdp
+    >>> p = jaxdp.plan(jaxdp.maneuver("A"), config=jaxdp.PlannerConfig(steps=50, method="lnt"))
+    >>> p.us.shape
+    (50, 4)
+    """
+    config = PlannerConfig(*config).validate()
+    if _is_concrete(maneuver):
+        validate_maneuver(maneuver, params)
+    return _plan_jit(maneuver, params, config)
+
+
+def plan_quintic(
+    maneuver: Maneuver, params: CraneParams = CraneParams(), steps: int = 350, substeps: int = 1
+):
+    """The quintic (5OP) baseline on the same grid: (us, xs) with xs its nonlinear rollout."""
+    config = PlannerConfig(steps=steps, substeps=substeps).validate()
+    _, _, ubar, xbar = _nominal(maneuver, params, config)
+    return ubar, xbar
