@@ -1,0 +1,49 @@
+"""Fixed-step integration: convergence order, exactness on the joints, the hold after tf."""
+
+import jax.numpy as jnp
+import numpy as np
+
+import jaxdp
+from jaxdp.sim import euler_step, simulate, simulate_hold
+
+P = jaxdp.CraneParams()
+
+
+def _final_state(substeps, step=None):
+    m = jaxdp.maneuver("C")
+    us = jaxdp.plan_quintic(m, P, steps=20)[0]
+    x0 = jaxdp.maneuvers.initial_state(m)
+    kw = {} if step is None else {"step": step}
+    return simulate(x0, us, m.tf / 20, P, substeps, **kw)[-1]
+
+
+def test_rk4_fourth_order_on_the_nonlinear_model():
+    ref = _final_state(400)
+    errs = np.array([np.abs(_final_state(s) - ref).max() for s in (5, 10, 20)])
+    orders = np.log2(errs[:-1] / errs[1:])
+    assert np.all(orders > 3.7) and np.all(orders < 4.3), orders
+
+
+def test_euler_first_order():
+    ref = _final_state(400)
+    errs = np.array([np.abs(_final_state(s, euler_step) - ref).max() for s in (40, 80, 160)])
+    orders = np.log2(errs[:-1] / errs[1:])
+    assert np.all(orders > 0.85) and np.all(orders < 1.15), orders
+
+
+def test_joints_integrate_exactly_under_held_input():
+    x0 = jnp.zeros(12)
+    us = jnp.tile(jnp.array([0.3, -0.2, 0.5, 0.1]), (10, 1))
+    xs = simulate(x0, us, 0.05, P)
+    t = 0.5
+    np.testing.assert_allclose(np.asarray(xs)[-1, [0, 2, 4, 6]], 0.5 * us[0] * t**2, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(xs)[-1, [1, 3, 5, 7]], us[0] * t, rtol=1e-12)
+
+
+def test_hold_keeps_crane_still_and_sway_decays():
+    x_end = jnp.zeros(12).at[1].set(0.4).at[8].set(0.1).at[2].set(0.5)
+    hold = simulate_hold(x_end, 6.0, P, steps=600)
+    np.testing.assert_allclose(np.asarray(hold)[:, [1, 3, 5, 7]], 0.0)
+    np.testing.assert_allclose(np.asarray(hold)[:, [0, 2, 4, 6]] - np.asarray(x_end)[[0, 2, 4, 6]], 0.0)
+    amp = np.abs(hold[:, 8])
+    assert amp[-100:].max() < amp[:100].max()  # the damper b5 dissipates the swing
