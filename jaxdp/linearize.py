@@ -47,7 +47,7 @@ def linearize(xs, us, h, params: CraneParams, discretization: str = "rk4", subst
     if discretization == "euler":
         fx, fu = jax.vmap(continuous_jacobians, in_axes=(0, 0, None))(xs, us, params)
         eye = jnp.eye(xs.shape[-1], dtype=xs.dtype)
-        return eye + h * fx, h * fu  # eq. 35
+        return eye[None] + h * fx, h * fu  # eq. 35
     if discretization == "rk4":
         step = lambda x, u: rk4_step(x, u, h, params, substeps)
         return jax.vmap(jax.jacfwd(step, argnums=(0, 1)))(xs, us)

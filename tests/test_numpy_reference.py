@@ -47,26 +47,32 @@ def test_constants_match_crane_params():
 def test_hand_derived_boom_tip_matches_autodiff():
     x, u = _random_states(32)
     q, qd = x[:, 0:8:2], x[:, 1:8:2]
-    J_jax = jax.vmap(jax.jacfwd(boom_tip_position), in_axes=(0, None))(jnp.asarray(q), P)
+    J_jax = jax.jit(jax.vmap(lambda a: jax.jacfwd(boom_tip_position)(a, P)))(q)
     np.testing.assert_allclose(nr.boom_tip_jacobian(q), J_jax, rtol=0, atol=1e-13)
-    acc_jax = jax.vmap(lambda a, b, c: boom_tip_velocity_acceleration(a, b, c, P)[1])(q, qd, u)
+    acc = jax.jit(jax.vmap(lambda a, b, c: boom_tip_velocity_acceleration(a, b, c, P)[1]))
+    acc_jax = acc(q, qd, u)
     np.testing.assert_allclose(nr.boom_tip_acceleration(q, qd, u), acc_jax, rtol=0, atol=1e-12)
 
 
 def test_dynamics_and_jacobians_match_jax():
     x, u = _random_states(16, seed=1)
-    f_jax = jax.vmap(jaxdp.dynamics, in_axes=(0, 0, None))(x, u, P)
+    f_jax = jax.jit(jax.vmap(lambda a, b: jaxdp.dynamics(a, b, P)))(x, u)
     np.testing.assert_allclose(nr.dynamics(x, u), f_jax, rtol=1e-13, atol=1e-12)
-    np.testing.assert_allclose(nr.rk4_step(x, u, 0.01, substeps=2),
-                               jax.vmap(lambda a, b: rk4_step(a, b, 0.01, P, 2))(x, u),
-                               rtol=1e-13, atol=1e-13)  # fmt: skip
-    for disc in ("euler", "rk4"):
-        A, B = linearize(jnp.asarray(x), jnp.asarray(u), 0.01, P, disc, 2)
-        for method, tol in (("complex", 1e-12), ("central", 1e-5)):
-            An, Bn = nr.jacobians(x, u, 0.01, None, disc, 2, method, chunk=5)
-            np.testing.assert_allclose(An, A, rtol=0, atol=tol * np.abs(A).max())
-            np.testing.assert_allclose(Bn, B, rtol=0, atol=tol * np.abs(B).max())
-
+    step_jax = jax.jit(jax.vmap(lambda a, b: rk4_step(a, b, 0.01, P, 2)))(x, u)
+    np.testing.assert_allclose(nr.rk4_step(x, u, 0.01, substeps=2), step_jax, rtol=1e-13,
+                               atol=1e-13)  # fmt: skip
+    # Euler (eq. 35) against jaxdp.linearize; the RK4-step Jacobians (whose jit compile is
+    # slow) against central differences here and against jaxdp through the plans below.
+    lin = jax.jit(linearize, static_argnames=("discretization", "substeps"))
+    A, B = lin(jnp.asarray(x), jnp.asarray(u), 0.01, P, discretization="euler")
+    for method, tol in (("complex", 1e-12), ("central", 1e-5)):
+        An, Bn = nr.jacobians(x, u, 0.01, None, "euler", 1, method, chunk=5)
+        np.testing.assert_allclose(An, A, rtol=0, atol=tol * np.abs(A).max())
+        np.testing.assert_allclose(Bn, B, rtol=0, atol=tol * np.abs(B).max())
+    A, B = nr.jacobians(x, u, 0.01, None, "rk4", 2, "complex", chunk=5)
+    Ac, Bc = nr.jacobians(x, u, 0.01, None, "rk4", 2, "central")
+    np.testing.assert_allclose(Ac, A, rtol=0, atol=1e-5 * np.abs(A).max())
+    np.testing.assert_allclose(Bc, B, rtol=0, atol=1e-5 * np.abs(B).max())
 
 def _compare(name, disc, rtol, effort="integral", penalty=1e6, **kw):
     m = jaxdp.maneuver(name)

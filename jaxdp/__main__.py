@@ -1,0 +1,8 @@
+"""``python -m jaxdp``: the command line of `jaxdp.cli`."""
+
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

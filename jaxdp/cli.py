@@ -1,0 +1,549 @@
+"""Command line interface: ``jaxdp plan ...`` (or ``python -m jaxdp plan ...``).
+
+``jaxdp plan --maneuver B`` plans the maneuver with dynamic programming,
+compares it with the quintic (5OP) baseline on the nonlinear model, prints a
+table, and writes the trajectory (npz + CSV, `jaxdp.io`), a PNG of the sway
+angles and joint trajectories (`jaxdp.plotting`) and a JSON summary. See
+``jaxdp plan --help`` for the options and the JSON keys.
+
+Residual sway is measured by `jaxdp.metrics.evaluate_jit` for both plans,
+with ``substeps = default_substeps(tf, N)`` (evaluation step <= 1 ms), so
+numbers are comparable across N and discretizations.
+
+Exit codes: 0 success; 2 bad input (argparse errors, and values out of range,
+reported as ``jaxdp: error: <message>`` naming the parameter); 1 a plan or
+simulation that is not finite.
+
+The subcommands live in `build_parser` as argparse subparsers, so new ones
+(``evaluate``, ``sweep``, ``tf-search``) add a parser and a ``_cmd_*``
+function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+__all__ = ["main", "build_parser", "format_table", "PlanFailed"]
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+_DEG = math.pi / 180.0
+_JOINTS = ("th1", "th2", "th3", "d4")
+_HOLD_TIME = 6.0  # s; jaxdp.metrics.HOLD_TIME, the paper's residual window
+
+
+class PlanFailed(RuntimeError):
+    """The plan or its evaluation is not finite (exit code 1)."""
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+_PLAN_EPILOG = """\
+units: --q0/--qf are th1,th2,th3 in degrees and d4 in metres; --sway0 is
+  th5,th5_dot,th6,th6_dot in deg and deg/s. Write negative lists with '=':
+  --qf=-30,-30,35,1.2
+
+output (unless --no-files), in --out DIR:
+  trajectory.npz   arrays (states, held inputs, quintic, evaluation trajectories)
+  trajectory.csv   t, joints, rates, accelerations, th5, th6 and quintic_* (SI units)
+  sway_joints.png  sway angles over [0, tf + 6 s] and joint trajectories, quintic vs DP
+  summary.json     the JSON summary (also written to --json FILE, '-' = stdout)
+
+JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
+  (dp / quintic), plan_seconds (second call of the jitted planner),
+  compile_seconds (first call minus second), first_call_seconds,
+  peak_velocity, peak_acceleration, terminal_joint_error, terminal_joint_rate
+  ({quintic: [4], dp: [4]}, SI: rad.. for th1-th3, m.. for d4; see "units"),
+  iterations, converged, cost, method, discretization, effort, steps, tf,
+  penalty, passes, dtype, maneuver {name, q0, qf, tf, sway0, custom},
+  evaluation, jax_version, jaxdp_version, device, files.
+
+exit codes: 0 ok, 2 bad input, 1 the plan or its simulation is not finite.
+
+example: jaxdp plan --maneuver B --steps 350 --json -
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxdp`` argument parser (subcommand ``plan``)."""
+    from . import __version__
+    from .planner import PlannerConfig
+
+    parser = argparse.ArgumentParser(
+        prog="jaxdp",
+        description="Dynamic-programming anti-sway trajectory planning for a forestry crane "
+        "(Jebellat & Sharf), in JAX.",
+    )
+    parser.add_argument("--version", action="version", version=f"jaxdp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser(
+        "plan",
+        help="plan one maneuver by DP and compare it with the quintic baseline",
+        description="Plan one maneuver (Table II A, B or C, optionally with custom start, "
+        "goal or initial sway) by dynamic programming; compare its residual sway, peak "
+        "joint rates and accelerations with the quintic (5OP) baseline; write the "
+        "trajectory, a plot and a JSON summary.",
+        epilog=_PLAN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    defaults = PlannerConfig()
+    p.add_argument(
+        "--maneuver",
+        required=True,
+        type=str.upper,
+        choices=("A", "B", "C"),
+        help="the paper's maneuver (Table II; C starts with Table III's sway)",
+    )
+    p.add_argument(
+        "--method",
+        default="iterated",
+        choices=("lnt", "lcsi", "iterated"),
+        help="lnt: one DP pass about the quintic (paper); lcsi: passes about the current "
+        "states and inputs (paper); iterated: LNT repeated to convergence (default)",
+    )
+    p.add_argument(
+        "--discretization",
+        default="rk4",
+        choices=("rk4", "euler"),
+        help="linearized step model: Jacobian of the RK4 step (default) or Euler, eq. 35",
+    )
+    p.add_argument("--tf", type=float, default=3.5, help="maneuver time [s], > 0 (default 3.5)")
+    p.add_argument(
+        "--steps", type=int, default=defaults.steps, help="DP steps N, >= 2 (default %(default)s)"
+    )
+    p.add_argument(
+        "--penalty",
+        type=float,
+        default=defaults.penalty,
+        help="terminal penalty p of eq. 27, > 0 (default %(default)g)",
+    )
+    p.add_argument(
+        "--effort",
+        default=defaults.effort,
+        choices=("integral", "sum"),
+        help="effort term weighted by h (integral, default) or as printed in eq. 27 (sum)",
+    )
+    p.add_argument(
+        "--passes",
+        type=int,
+        default=None,
+        help="LCSI passes (default 4) or iterated's maximum iterations (default 8), >= 1",
+    )
+    p.add_argument(
+        "--substeps",
+        type=int,
+        default=defaults.substeps,
+        help="RK4 substeps per step in the planner's rollouts, >= 1 (default %(default)s)",
+    )
+    p.add_argument("--q0", metavar="TH1,TH2,TH3,D4", help="custom start joints (deg, deg, deg, m)")
+    p.add_argument("--qf", metavar="TH1,TH2,TH3,D4", help="custom goal joints (deg, deg, deg, m)")
+    p.add_argument(
+        "--sway0",
+        metavar="TH5,TH5D,TH6,TH6D",
+        help="custom initial sway (deg, deg/s, deg, deg/s); |th5|, |th6| < 90 deg",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="folder for the files (default: out/plan_<MANEUVER>_<METHOD>, relative to the "
+        "current folder)",
+    )
+    p.add_argument("--no-files", action="store_true", help="write no files (except --json FILE)")
+    p.add_argument(
+        "--json",
+        metavar="FILE",
+        default=None,
+        help="also write the JSON summary to FILE; '-' writes it to stdout (the table then "
+        "goes to stderr)",
+    )
+    p.add_argument(
+        "--dtype",
+        default="float64",
+        choices=("float64", "float32"),
+        help="array precision (default float64: the CLI enables jax_enable_x64)",
+    )
+    p.add_argument("--quiet", action="store_true", help="print no table")
+    p.set_defaults(func=_cmd_plan)
+    return parser
+
+
+def _vector(text: str, flag: str, units: str) -> list[float]:
+    """Parse 'a,b,c,d' for `flag`, naming the flag in errors."""
+    message = f"{flag} must be 4 comma-separated numbers ({units}), got {text!r}"
+    parts = [s.strip() for s in text.split(",")]
+    if len(parts) != 4 or not all(parts):
+        raise ValueError(message)
+    try:
+        values = [float(s) for s in parts]
+    except ValueError:
+        raise ValueError(message) from None
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{flag} must be finite (no NaN or inf), got {text!r}")
+    return values
+
+
+def _check_joints(q_si: list[float], flag: str, params) -> None:
+    lo, hi = params.joint_lower, params.joint_upper
+    for j, name in enumerate(_JOINTS):
+        scale, unit = (1.0, "m") if j == 3 else (1 / _DEG, "deg")
+        if not lo[j] <= q_si[j] <= hi[j]:
+            raise ValueError(
+                f"{flag} {name} = {q_si[j] * scale:.6g} {unit} is outside the crane's range "
+                f"[{lo[j] * scale:.6g}, {hi[j] * scale:.6g}] {unit}"
+            )
+
+
+def _setup(args):
+    """Validate the options; return (name, maneuver, params, config, custom). Raises ValueError."""
+    if not math.isfinite(args.tf) or args.tf <= 0:
+        raise ValueError(f"--tf must be a finite number of seconds > 0, got {args.tf!r}")
+    if args.steps < 2:
+        raise ValueError(f"--steps must be an integer >= 2, got {args.steps}")
+    if not math.isfinite(args.penalty) or args.penalty <= 0:
+        raise ValueError(f"--penalty must be a finite number > 0, got {args.penalty!r}")
+    if args.passes is not None and args.passes < 1:
+        raise ValueError(f"--passes must be an integer >= 1, got {args.passes}")
+    if args.substeps < 1:
+        raise ValueError(f"--substeps must be an integer >= 1, got {args.substeps}")
+    if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
+    if args.json is not None and args.json != "-" and os.path.isdir(args.json):
+        raise ValueError(f"--json must be a file name or '-', got the folder {args.json!r}")
+
+    from .crane.params import CraneParams
+
+    params = CraneParams()
+    custom = {}
+    for flag in ("q0", "qf"):
+        text = getattr(args, flag)
+        if text is not None:
+            deg_m = _vector(text, f"--{flag}", "th1,th2,th3 in deg, d4 in m")
+            q = [v * _DEG for v in deg_m[:3]] + [deg_m[3]]
+            _check_joints(q, f"--{flag}", params)
+            custom[flag] = q
+    if args.sway0 is not None:
+        units = "th5 in deg, th5_dot in deg/s, th6 in deg, th6_dot in deg/s"
+        s = _vector(args.sway0, "--sway0", units)
+        for i, name in ((0, "th5"), (2, "th6")):
+            if not abs(s[i]) < 90.0:
+                raise ValueError(f"--sway0 {name} = {s[i]:.6g} deg must lie within (-90, 90) deg")
+        custom["sway0"] = [v * _DEG for v in s]
+
+    # Precision first, before this command makes any floating-point array.
+    import jax
+
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+
+    from .maneuvers import maneuver, validate_maneuver
+    from .planner import PlannerConfig
+
+    dtype = jnp.float64 if args.dtype == "float64" else jnp.float32
+    m = maneuver(args.maneuver, tf=args.tf, dtype=dtype)
+    m = m._replace(**{k: jnp.asarray(v, dtype=dtype) for k, v in custom.items()})
+    validate_maneuver(m, params)
+    config = PlannerConfig(
+        steps=args.steps,
+        method=args.method,
+        discretization=args.discretization,
+        penalty=args.penalty,
+        effort=args.effort,
+        passes=args.passes,
+        substeps=args.substeps,
+    ).validate()
+    return args.maneuver, m, params, config, sorted(custom)
+
+
+# --------------------------------------------------------------------------- running
+
+_quintic_jit = None
+
+
+def _plan_quintic(m, params, config):
+    global _quintic_jit
+    import jax
+
+    from . import planner
+
+    if _quintic_jit is None:
+        _quintic_jit = jax.jit(planner.plan_quintic, static_argnames=("steps", "substeps"))
+    return _quintic_jit(m, params, steps=config.steps, substeps=config.substeps)
+
+
+def _timed(fn, *a):
+    import jax
+
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*a))
+    return out, time.perf_counter() - t0
+
+
+def _finite_or_none(v):
+    return v if math.isfinite(v) else None
+
+
+def _run(name, m, params, config, custom):
+    """Plan, evaluate both plans; return (summary dict, arrays dict). Raises PlanFailed."""
+    import jax
+    import numpy as np
+
+    from . import __version__, planner
+    from .maneuvers import MANEUVERS
+    from .metrics import default_substeps, evaluate_jit
+
+    p, first = _timed(planner.plan, m, params, config)
+    p, second = _timed(planner.plan, m, params, config)
+    where = (
+        f"maneuver {name}, method {config.method} ({config.discretization}), "
+        f"steps {config.steps}, tf {float(m.tf):g} s, penalty {config.penalty:g}"
+    )
+    if not bool(p.finite):
+        raise PlanFailed(
+            f"the DP plan is not finite (NaN or inf) for {where}; try --method iterated, "
+            "a larger --tf or --steps, or another --penalty"
+        )
+    q_us, q_xs = _plan_quintic(m, params, config)
+    substeps = default_substeps(float(m.tf), config.steps)
+    mq, trq = evaluate_jit(q_us, m, params, substeps=substeps)
+    md, trd = evaluate_jit(p.us, m, params, substeps=substeps)
+    for label, mm in (("DP plan", md), ("quintic", mq)):
+        if not bool(mm.finite):
+            raise PlanFailed(f"the simulation of the {label} is not finite for {where}")
+
+    def pair(field, scale=1.0):
+        return {
+            "quintic": (np.asarray(getattr(mq, field), np.float64) * scale).tolist(),
+            "dp": (np.asarray(getattr(md, field), np.float64) * scale).tolist(),
+        }
+
+    residual = pair("residual_sway", 1 / _DEG)
+    ratio = [
+        _finite_or_none(d / q) if q > 0 else None
+        for d, q in zip(residual["dp"], residual["quintic"])
+    ]
+    dev = jax.devices()[0]
+    summary = {
+        "command": "plan",
+        "maneuver": {
+            "name": name,
+            "description": MANEUVERS[name],
+            "custom": custom,
+            "q0": np.asarray(m.q0, np.float64).tolist(),
+            "qf": np.asarray(m.qf, np.float64).tolist(),
+            "tf": float(m.tf),
+            "sway0": np.asarray(m.sway0, np.float64).tolist(),
+        },
+        "method": config.method,
+        "discretization": config.discretization,
+        "effort": config.effort,
+        "steps": config.steps,
+        "tf": float(m.tf),
+        "penalty": config.penalty,
+        "passes": config.passes,
+        "substeps": config.substeps,
+        "dtype": str(np.asarray(p.us).dtype),
+        "residual_sway_deg": residual,
+        "ratio": ratio,
+        "peak_velocity": pair("peak_velocity"),
+        "peak_acceleration": pair("peak_acceleration"),
+        "terminal_joint_error": pair("terminal_joint_error"),
+        "terminal_joint_rate": pair("terminal_joint_rate"),
+        "iterations": int(p.iterations),
+        "converged": bool(p.converged),
+        "cost": float(np.asarray(p.cost)[-1]),
+        "terminal_state_error": float(np.asarray(p.terminal_error)[-1]),
+        "plan_seconds": second,
+        "compile_seconds": max(first - second, 0.0),
+        "first_call_seconds": first,
+        "evaluation": {"substeps": substeps, "hold_time": _HOLD_TIME, "hold_steps": 1200},
+        "units": {
+            "joint_names": list(_JOINTS),
+            "residual_sway_deg": "deg (th5, th6)",
+            "ratio": "dp / quintic residual sway (th5, th6)",
+            "peak_velocity": "rad/s (th1, th2, th3), m/s (d4)",
+            "peak_acceleration": "rad/s^2 (th1, th2, th3), m/s^2 (d4)",
+            "terminal_joint_error": "rad (th1, th2, th3), m (d4)",
+            "terminal_joint_rate": "rad/s (th1, th2, th3), m/s (d4)",
+            "maneuver": "q0, qf: rad (th1, th2, th3), m (d4); sway0: rad, rad/s; tf: s",
+            "cost": "Gamma of eq. 27 on the nonlinear rollout; terminal_state_error |x_N - x_f|",
+            "seconds": "wall time; plan_seconds = second call of the jitted planner",
+        },
+        "jax_version": jax.__version__,
+        "jaxdp_version": __version__,
+        "device": dev.platform
+        if dev.device_kind == dev.platform
+        else f"{dev.platform} ({dev.device_kind})",
+        "x64": bool(jax.config.jax_enable_x64),
+        "files": {},
+    }
+    arrays = {
+        "us": p.us,
+        "xs": p.xs,
+        "quintic_us": q_us,
+        "quintic_xs": q_xs,
+        "eval_t": trd.t,
+        "eval_xs": trd.x,
+        "quintic_eval_xs": trq.x,
+    }
+    return summary, {k: np.asarray(v) for k, v in arrays.items()}
+
+
+def _write_files(outdir: str, m, summary: dict, arrays: dict) -> dict:
+    from . import io, plotting
+
+    npz, csv = io.write_plan(
+        os.path.join(outdir, "trajectory"),
+        arrays["us"],
+        arrays["xs"],
+        m,
+        arrays["quintic_us"],
+        arrays["quintic_xs"],
+        info={k: v for k, v in summary.items() if k != "files"},
+        arrays={k: arrays[k] for k in ("eval_t", "eval_xs", "quintic_eval_xs")},
+    )
+    tf = summary["tf"]
+    r = summary["residual_sway_deg"]
+    title = (
+        f"Maneuver {summary['maneuver']['name']}: {summary['method']} DP vs quintic "
+        f"(N = {summary['steps']}, tf = {tf:g} s)\nresidual sway th5 / th6 after tf: quintic "
+        f"{r['quintic'][0]:.3g} / {r['quintic'][1]:.3g} deg, DP {r['dp'][0]:.2g} / "
+        f"{r['dp'][1]:.2g} deg"
+    )
+    png = os.path.join(outdir, "sway_joints.png")
+    lines = {
+        "quintic (5OP)": arrays["quintic_eval_xs"],
+        f"DP ({summary['method']})": arrays["eval_xs"],
+    }
+    plotting.plot_plan(
+        arrays["eval_t"],
+        lines,
+        tf,
+        png,
+        sway_t_end=tf + _HOLD_TIME,
+        joints_t_end=tf * 1.2,
+        title=title,
+    )
+    return {
+        "npz": npz,
+        "csv": csv,
+        "png": png,
+        "summary": os.path.join(outdir, "summary.json"),
+    }
+
+
+# --------------------------------------------------------------------------- output
+
+
+def _row(label: str, q, d, ratio: bool, fmt="{:>12.4g}") -> str:
+    cells = [fmt.format(q), fmt.format(d)]
+    if ratio:
+        cells.append(fmt.format(d / q) if q > 0 else f"{'-':>12}")
+    else:
+        cells.append(f"{'':>12}")
+    return f"{label:<33}" + " ".join(cells)
+
+
+def format_table(summary: dict) -> str:
+    """The human-readable table of a ``plan`` summary (as returned in the JSON)."""
+    s = summary
+    r = s["residual_sway_deg"]
+    lines = [
+        f"jaxdp plan: maneuver {s['maneuver']['name']}"
+        + (f" (custom {', '.join(s['maneuver']['custom'])})" if s["maneuver"]["custom"] else "")
+        + f", method {s['method']} ({s['discretization']}, {s['effort']} effort), "
+        f"N = {s['steps']}, tf = {s['tf']:g} s, penalty {s['penalty']:g}, {s['dtype']} on "
+        f"{s['device']}",
+        f"{'':<33}{'quintic':>12} {'dp':>12} {'dp/quintic':>12}",
+    ]
+    for i, name in enumerate(("th5", "th6")):
+        lines.append(_row(f"residual sway {name} [deg]", r["quintic"][i], r["dp"][i], True))
+    blocks = (
+        ("peak velocity", "peak_velocity", ("deg/s", "m/s"), True),
+        ("peak acceleration", "peak_acceleration", ("deg/s^2", "m/s^2"), True),
+        ("terminal error", "terminal_joint_error", ("deg", "m"), False),
+    )
+    for title, key, (ang, lin), ratio in blocks:
+        for j, name in enumerate(_JOINTS):
+            scale, unit = (1.0, lin) if j == 3 else (1 / _DEG, ang)
+            q, d = s[key]["quintic"][j] * scale, s[key]["dp"][j] * scale
+            lines.append(_row(f"{title} {name} [{unit}]", q, d, ratio))
+    n = s["iterations"]
+    if s["method"] == "iterated":
+        status = "converged" if s["converged"] else "NOT converged (raise --passes)"
+        passes = f"{n} iteration{'s' if n != 1 else ''}, {status}"
+    else:
+        passes = f"{n} {s['method'].upper()} pass{'es' if n != 1 else ''}"
+    lines.append(
+        f"DP: {passes}; cost {s['cost']:.4g}, terminal state error {s['terminal_state_error']:.3g}"
+    )
+    lines.append(
+        f"time: plan {s['plan_seconds']:.4f} s (jitted, second call); first call "
+        f"{s['first_call_seconds']:.2f} s (compile ~{s['compile_seconds']:.2f} s)"
+    )
+    files = [v for v in s["files"].values() if v and v != "-"]
+    if files:
+        lines.append("wrote: " + ", ".join(files))
+    return "\n".join(lines)
+
+
+def _error(message: str) -> None:
+    print(f"jaxdp: error: {message}", file=sys.stderr)
+
+
+def _cmd_plan(args) -> int:
+    try:
+        name, m, params, config, custom = _setup(args)
+    except ValueError as e:
+        _error(str(e))
+        return EXIT_USAGE
+    try:
+        summary, arrays = _run(name, m, params, config, custom)
+    except PlanFailed as e:
+        _error(str(e))
+        return EXIT_FAILED
+
+    if not args.no_files:
+        outdir = args.out or os.path.join("out", f"plan_{name}_{config.method}")
+        summary["files"] = _write_files(outdir, m, summary, arrays)
+    if args.json is not None:
+        summary["files"]["json"] = args.json
+    text = json.dumps(summary, indent=2)
+    if not args.no_files:
+        with open(summary["files"]["summary"], "w") as f:
+            f.write(text + "\n")
+    if args.json is not None and args.json != "-":
+        folder = os.path.dirname(args.json)
+        if folder:
+            os.makedirs(folder, exist_ok=True)
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+
+    if not args.quiet:
+        stream = sys.stderr if args.json == "-" else sys.stdout
+        print(format_table(summary), file=stream)
+    if args.json == "-":
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit code (0 ok, 1 plan failed, 2 bad input)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse: --help, --version (0) or a usage error (2)
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

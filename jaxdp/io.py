@@ -1,0 +1,191 @@
+"""Writing planned trajectories to disk and reading them back.
+
+A plan is stored twice, side by side:
+
+* ``<stem>.npz``: the full arrays (states, held inputs, the quintic baseline,
+  the maneuver, any extra arrays such as evaluation trajectories) and a JSON
+  string of metadata. Loads with ``numpy.load(path)`` (no pickle) or
+  `read_plan`.
+* ``<stem>.csv``: one row per grid time t_k = k tf / N, k = 0 .. N (N + 1
+  rows), columns `CSV_COLUMNS`: time, the four joint positions, rates and
+  accelerations, the sway angles th5 and th6, then the same for the quintic
+  baseline, prefixed ``quintic_``. SI units: s, rad, rad/s, rad/s^2 for th1,
+  th2, th3, th5, th6 and m, m/s, m/s^2 for d4. The accelerations are the held
+  inputs: row k holds u_k, applied over [t_k, t_{k+1}); the last row (t = tf,
+  crane stopped) holds 0.
+
+Plain NumPy; nothing here calls JAX, so it runs on arrays fetched from any device.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Mapping
+from typing import NamedTuple
+
+import numpy as np
+
+from .crane.params import INPUT_NAMES, JOINT_NAMES, STATE_NAMES, SWAY_NAMES
+
+__all__ = [
+    "CSV_COLUMNS",
+    "SavedPlan",
+    "trajectory_table",
+    "write_plan",
+    "read_plan",
+    "read_csv",
+]
+
+_Q = [0, 2, 4, 6]  # joint positions in the state of eq. 23
+_QD = [1, 3, 5, 7]  # joint rates
+_SWAY = [8, 10]  # th5, th6
+
+_ONE = list(JOINT_NAMES) + [STATE_NAMES[i] for i in _QD] + list(INPUT_NAMES) + list(SWAY_NAMES)
+#: Header of the CSV file (29 columns).
+CSV_COLUMNS = tuple(["t"] + _ONE + ["quintic_" + c for c in _ONE])
+
+_RESERVED = ("t", "us", "xs", "quintic_us", "quintic_xs", "q0", "qf", "tf", "sway0", "info_json")
+
+
+class SavedPlan(NamedTuple):
+    """A plan read back by `read_plan` (NumPy arrays, SI units).
+
+    Attributes:
+      t: grid times k tf / N, shape (N + 1,).
+      us: planned held joint accelerations, shape (N, 4).
+      xs: planned states (eq. 23) on the grid, shape (N + 1, 12).
+      quintic_us, quintic_xs: the quintic baseline's, same shapes.
+      q0, qf, tf, sway0: the maneuver (`jaxdp.Maneuver` fields).
+      info: the metadata dict given to `write_plan`.
+      arrays: the extra arrays given to `write_plan`, by name.
+    """
+
+    t: np.ndarray
+    us: np.ndarray
+    xs: np.ndarray
+    quintic_us: np.ndarray
+    quintic_xs: np.ndarray
+    q0: np.ndarray
+    qf: np.ndarray
+    tf: np.ndarray
+    sway0: np.ndarray
+    info: dict
+    arrays: dict
+
+
+def _one_table(xs, us):
+    held = np.concatenate([us, np.zeros((1, us.shape[1]), us.dtype)], axis=0)
+    return np.concatenate([xs[:, _Q], xs[:, _QD], held, xs[:, _SWAY]], axis=1)
+
+
+def trajectory_table(t, xs, us, quintic_xs, quintic_us) -> np.ndarray:
+    """The CSV's rows as an array, shape (N + 1, len(CSV_COLUMNS)).
+
+    Args:
+      t: grid times, shape (N + 1,).
+      xs, quintic_xs: states, shape (N + 1, 12).
+      us, quintic_us: held inputs, shape (N, 4).
+    """
+    arrays = (t, xs, us, quintic_xs, quintic_us)
+    t, xs, us, qxs, qus = (np.asarray(a, dtype=np.float64) for a in arrays)
+    n = us.shape[0]
+    for name, a, shape in (
+        ("t", t, (n + 1,)),
+        ("xs", xs, (n + 1, 12)),
+        ("quintic_xs", qxs, (n + 1, 12)),
+        ("quintic_us", qus, (n, 4)),
+    ):
+        if a.shape != shape:
+            raise ValueError(f"{name} must have shape {shape} (us has {us.shape}), got {a.shape}")
+    return np.concatenate([t[:, None], _one_table(xs, us), _one_table(qxs, qus)], axis=1)
+
+
+def _stem(path) -> str:
+    path = os.fspath(path)
+    root, ext = os.path.splitext(path)
+    return root if ext in (".npz", ".csv") else path
+
+
+def write_plan(
+    path,
+    us,
+    xs,
+    maneuver,
+    quintic_us,
+    quintic_xs,
+    *,
+    info: Mapping | None = None,
+    arrays: Mapping | None = None,
+) -> tuple[str, str]:
+    """Write a plan to ``<stem>.npz`` and ``<stem>.csv``.
+
+    Args:
+      path: file stem (a ``.npz`` or ``.csv`` suffix is dropped); its folder
+        is created if needed.
+      us: planned held joint accelerations, shape (N, 4).
+      xs: planned states on the grid, shape (N + 1, 12).
+      maneuver: the `jaxdp.Maneuver` (q0, qf, tf, sway0) planned for.
+      quintic_us, quintic_xs: the quintic baseline on the same grid.
+      info: JSON-serialisable metadata (method, settings, metrics), stored in
+        the npz as the string ``info_json``.
+      arrays: extra arrays to store in the npz (names must not clash with
+        the fields above), e.g. evaluation trajectories.
+
+    Returns:
+      (npz_path, csv_path).
+    """
+    stem = _stem(path)
+    folder = os.path.dirname(stem)
+    if folder:
+        os.makedirs(folder, exist_ok=True)
+    q0, qf, tf, sway0 = (np.asarray(v) for v in maneuver)
+    us, xs = np.asarray(us), np.asarray(xs)
+    n = us.shape[0]
+    t = np.arange(n + 1, dtype=np.float64) * (float(tf) / n)
+    table = trajectory_table(t, xs, us, quintic_xs, quintic_us)
+
+    extra = {k: np.asarray(v) for k, v in (arrays or {}).items()}
+    clash = sorted(set(extra) & set(_RESERVED))
+    if clash:
+        raise ValueError(f"arrays must not use the reserved names {clash}")
+    npz_path, csv_path = stem + ".npz", stem + ".csv"
+    np.savez(
+        npz_path,
+        t=t,
+        us=us,
+        xs=xs,
+        quintic_us=np.asarray(quintic_us),
+        quintic_xs=np.asarray(quintic_xs),
+        q0=q0,
+        qf=qf,
+        tf=tf,
+        sway0=sway0,
+        info_json=np.asarray(json.dumps(dict(info or {}))),
+        **extra,
+    )
+    with open(csv_path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CSV_COLUMNS)
+        for row in table:
+            writer.writerow([repr(float(v)) for v in row])
+    return npz_path, csv_path
+
+
+def read_plan(path) -> SavedPlan:
+    """Read a plan written by `write_plan` (give the ``.npz`` path or the stem)."""
+    with np.load(_stem(path) + ".npz", allow_pickle=False) as data:
+        fields = {k: data[k] for k in data.files}
+    info = json.loads(str(fields.pop("info_json")))
+    named = {k: fields.pop(k) for k in SavedPlan._fields if k in fields}
+    return SavedPlan(**named, info=info, arrays=fields)
+
+
+def read_csv(path) -> tuple[tuple[str, ...], np.ndarray]:
+    """Read a CSV written by `write_plan`: (column names, data of shape (N + 1, columns))."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header = tuple(rows[0])
+    data = np.array([[float(v) for v in r] for r in rows[1:]], dtype=np.float64)
+    return header, data.reshape(len(rows) - 1, len(header))

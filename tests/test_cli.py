@@ -1,0 +1,200 @@
+"""The command line (`jaxdp.cli`), its files (`jaxdp.io`) and figures (`jaxdp.plotting`).
+
+One planner compilation (maneuver B, N = 60) is shared by the module: later
+calls with the same settings hit JAX's cache.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdp
+from jaxdp import cli, io, plotting
+
+STEPS = 60
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan")
+    json_path = out / "result.json"
+    rc = cli.main(
+        ["plan", "--maneuver", "B", "--steps", str(STEPS), "--out", str(out / "files"),
+         "--json", str(json_path), "--quiet"]
+    )  # fmt: skip
+    assert rc == 0
+    return json.loads(json_path.read_text()), out
+
+
+def test_plan_json(planned):
+    s, out = planned
+    for key in (
+        "residual_sway_deg", "ratio", "plan_seconds", "compile_seconds", "peak_velocity",
+        "peak_acceleration", "terminal_joint_error", "method", "discretization", "steps", "tf",
+        "penalty", "iterations", "converged", "maneuver", "jax_version", "device", "files", "units",
+    ):  # fmt: skip
+        assert key in s, key
+    r = s["residual_sway_deg"]
+    assert len(r["quintic"]) == 2 and len(r["dp"]) == 2
+    # Maneuver B's quintic leaves about 9 deg of residual sway; DP removes nearly all of it.
+    assert 5.0 < r["quintic"][0] < 15.0 and 5.0 < r["quintic"][1] < 15.0
+    assert r["dp"][0] < 1e-2 * r["quintic"][0] and r["dp"][1] < 1e-2 * r["quintic"][1]
+    assert s["ratio"] == pytest.approx([r["dp"][0] / r["quintic"][0], r["dp"][1] / r["quintic"][1]])
+    assert s["method"] == "iterated" and s["discretization"] == "rk4" and s["steps"] == STEPS
+    assert s["tf"] == 3.5 and s["penalty"] == jaxdp.PlannerConfig().penalty
+    assert s["converged"] is True and 1 <= s["iterations"] <= 8
+    assert s["plan_seconds"] > 0 and s["compile_seconds"] >= 0
+    assert s["maneuver"]["q0"] == pytest.approx(np.asarray(jaxdp.maneuver("B").q0).tolist())
+    for key in ("peak_velocity", "peak_acceleration", "terminal_joint_error"):
+        assert len(s[key]["quintic"]) == 4 and len(s[key]["dp"]) == 4
+    assert max(s["terminal_joint_error"]["dp"]) < 1e-3
+    for kind in ("npz", "csv", "png", "summary"):
+        assert os.path.isfile(s["files"][kind]), kind
+    with open(s["files"]["png"], "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    assert json.loads(open(s["files"]["summary"]).read())["residual_sway_deg"] == r
+
+
+def test_csv_and_npz(planned):
+    s, _ = planned
+    header, data = io.read_csv(s["files"]["csv"])
+    assert header == io.CSV_COLUMNS
+    assert header[:5] == ("t", "th1", "th2", "th3", "d4")
+    assert header[13:15] == ("th5", "th6") and header[15] == "quintic_th1"
+    assert data.shape == (STEPS + 1, len(io.CSV_COLUMNS))
+    np.testing.assert_allclose(data[:, 0], np.linspace(0.0, 3.5, STEPS + 1), atol=1e-12)
+
+    saved = io.read_plan(s["files"]["npz"])
+    assert saved.us.shape == (STEPS, 4) and saved.xs.shape == (STEPS + 1, 12)
+    np.testing.assert_array_equal(saved.q0, np.asarray(jaxdp.maneuver("B").q0))
+    # The CSV holds the npz's numbers (written with repr, so exactly).
+    np.testing.assert_array_equal(data[:, 1:5], saved.xs[:, [0, 2, 4, 6]])
+    np.testing.assert_array_equal(data[:-1, 9:13], saved.us)
+    np.testing.assert_array_equal(data[-1, 9:13], 0.0)
+    np.testing.assert_array_equal(data[:, 13:15], saved.xs[:, [8, 10]])
+    np.testing.assert_array_equal(data[:, 15:19], saved.quintic_xs[:, [0, 2, 4, 6]])
+    assert saved.info["residual_sway_deg"] == s["residual_sway_deg"]
+    assert saved.arrays["eval_xs"].shape == (saved.arrays["eval_t"].shape[0], 12)
+
+
+def test_write_read_roundtrip(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 5
+    m = jaxdp.maneuver("C", tf=2.0)
+    us, qus = rng.normal(size=(n, 4)), rng.normal(size=(n, 4))
+    xs, qxs = rng.normal(size=(n + 1, 12)), rng.normal(size=(n + 1, 12))
+    npz, csv = io.write_plan(tmp_path / "sub" / "p.npz", us, xs, m, qus, qxs, info={"a": 1})
+    assert npz.endswith("p.npz") and csv.endswith("p.csv")
+    back = io.read_plan(npz)
+    for a, b in ((back.us, us), (back.xs, xs), (back.quintic_us, qus), (back.quintic_xs, qxs)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(back.sway0, np.asarray(m.sway0))
+    assert float(back.tf) == 2.0 and back.info == {"a": 1} and back.arrays == {}
+    np.testing.assert_allclose(back.t, np.linspace(0.0, 2.0, n + 1))
+    _, data = io.read_csv(csv)
+    np.testing.assert_array_equal(data, io.trajectory_table(back.t, xs, us, qxs, qus))
+    with pytest.raises(ValueError, match="reserved"):
+        io.write_plan(tmp_path / "q", us, xs, m, qus, qxs, arrays={"us": us})
+
+
+def test_json_to_stdout_keeps_stdout_clean(planned, capsys):
+    rc = cli.main(["plan", "--maneuver", "b", "--steps", str(STEPS), "--no-files", "--json", "-"])
+    assert rc == 0
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)  # nothing but the JSON on stdout
+    for kind in ("quintic", "dp"):
+        assert s["residual_sway_deg"][kind] == pytest.approx(planned[0]["residual_sway_deg"][kind])
+    assert "residual sway th5 [deg]" in cap.err and "dp/quintic" in cap.err  # the table
+    assert s["files"] == {"json": "-"}
+
+
+def test_module_help(capsys):
+    env = dict(os.environ, PYTHONPATH=ROOT, JAX_PLATFORMS="cpu")
+    res = subprocess.run(
+        [sys.executable, "-m", "jaxdp", "plan", "--help"], cwd=ROOT, env=env, capture_output=True,
+        text=True, timeout=120,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "--maneuver" in res.stdout and "residual_sway_deg" in res.stdout
+    assert cli.main(["--help"]) == 0
+    assert "plan" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "args, names",
+    [
+        (["--maneuver", "D"], ["--maneuver", "D"]),
+        ([], ["--maneuver"]),
+        (["--maneuver", "B", "--tf", "0"], ["--tf", "> 0"]),
+        (["--maneuver", "B", "--tf", "-2"], ["--tf", "> 0"]),
+        (["--maneuver", "B", "--tf", "nan"], ["--tf", "nan"]),
+        (["--maneuver", "B", "--steps", "1"], ["--steps", ">= 2"]),
+        (["--maneuver", "B", "--steps", "2.5"], ["--steps"]),
+        (["--maneuver", "B", "--penalty", "-1"], ["--penalty", "> 0"]),
+        (["--maneuver", "B", "--passes", "0"], ["--passes", ">= 1"]),
+        (["--maneuver", "B", "--method", "newton"], ["--method"]),
+        (["--maneuver", "B", "--qf=0,100,0,1"], ["--qf", "th2", "range", "85"]),
+        (["--maneuver", "B", "--q0=0,0,0,-0.5"], ["--q0", "d4", "range"]),
+        (["--maneuver", "B", "--q0=0,nan,0,1"], ["--q0", "finite"]),
+        (["--maneuver", "B", "--qf=1,2,3"], ["--qf", "4 comma-separated"]),
+        (["--maneuver", "B", "--sway0=0,0,95,0"], ["--sway0", "th6", "90"]),
+        (["--maneuver", "B", "--sway0=0,inf,0,0"], ["--sway0", "finite"]),
+    ],
+)
+def test_bad_input(args, names, capsys, tmp_path):
+    rc = cli.main(["plan", *args, "--out", str(tmp_path / "never")])
+    cap = capsys.readouterr()
+    assert rc == 2
+    assert "error" in cap.err
+    for name in names:
+        assert name in cap.err, (name, cap.err)
+    assert cap.out == ""
+    assert not (tmp_path / "never").exists()
+
+
+def test_no_subcommand(capsys):
+    assert cli.main([]) == 2
+    assert "COMMAND" in capsys.readouterr().err
+
+
+def test_not_finite_plan_is_an_error(monkeypatch, capsys, tmp_path):
+    def broken(m, params, config):
+        n = config.steps
+        nan = jnp.full((n, 4), jnp.nan)
+        xs = jnp.zeros((n + 1, 12))
+        one = jnp.ones((config.passes,))
+        return jaxdp.Plan(nan, xs, nan, xs, m.tf / n, one, one, jnp.array(1), jnp.array(True),
+                          jnp.array(False))  # fmt: skip
+
+    monkeypatch.setattr(jaxdp.planner, "plan", broken)
+    out = tmp_path / "o"
+    rc = cli.main(["plan", "--maneuver", "A", "--steps", "7", "--out", str(out), "--json", "-"])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "not finite" in cap.err and "maneuver A" in cap.err
+    assert cap.out == "" and not out.exists()
+
+
+def test_plotting_helpers(tmp_path):
+    t = np.linspace(0.0, 9.5, 50)
+    xs = np.zeros((50, 12))
+    xs[:, 8] = np.sin(t)
+    traj = jaxdp.metrics.Trajectory(t, xs)
+    fig = plotting.plot_sway(None, {"a": traj, "b": traj}, tf=3.5, path=tmp_path / "s.png")
+    assert len(fig.axes) == 2 and (tmp_path / "s.png").is_file()
+    line = fig.axes[0].lines[0]
+    np.testing.assert_allclose(line.get_ydata(), np.degrees(np.sin(t)))
+    fig = plotting.plot_joints(t, {"a": xs}, tf=3.5, rates=True)
+    assert len(fig.axes) == 4
+    fig = plotting.plot_plan(t, {"a": xs}, tf=3.5, sway_t_end=9.5, joints_t_end=4.2)
+    assert len(fig.axes) == 6 and fig.axes[2].get_xlim() == (0.0, 4.2)
+    with pytest.raises(ValueError, match="shape"):
+        plotting.plot_sway(t, {"a": xs[:10]})
+    assert math.isclose(plotting.SWAY_LABELS[0][2], 180.0 / math.pi)
