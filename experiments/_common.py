@@ -37,7 +37,8 @@ if str(HERE.parent) not in sys.path:  # run from anywhere without PYTHONPATH
     sys.path.insert(0, str(HERE.parent))
 
 import jaxdp  # noqa: E402
-from jaxdp.linearize import linearize  # noqa: E402
+from jaxdp.crane.dynamics import dynamics  # noqa: E402
+from jaxdp.linearize import continuous_jacobians, linearize  # noqa: E402
 from jaxdp.lqr import LQProblem, rollout_lq, solve_lq  # noqa: E402
 from jaxdp.maneuvers import goal_state, initial_state  # noqa: E402
 from jaxdp.metrics import default_substeps, evaluate_jit  # noqa: E402
@@ -46,8 +47,9 @@ from jaxdp.sim import simulate  # noqa: E402
 
 __all__ = [
     "jax", "jnp", "np", "jaxdp", "RESULTS", "FIGURES", "DEG", "PAPER_PENALTY",
-    "paper_config", "default_config", "evaluate", "timed_plan", "lcsi_passes",
-    "lcsi_affine_passes", "lcsi_model_error", "write_json", "write_csv", "log",
+    "paper_config", "default_config", "describe", "evaluate", "with_ratio", "timed_plan",
+    "lcsi_passes", "lcsi_affine_passes", "lcsi_model_error", "machine", "log",
+    "write_json", "write_csv", "savefig",
 ]  # fmt: skip
 
 RESULTS = HERE / "results"
@@ -237,7 +239,11 @@ def _model_error_impl(m, params, config):
     _, xs_lin = jax.lax.scan(body, x0, (A, B, ubar))
     xs_lin = jnp.concatenate([x0[None], xs_lin])
     c = xbar[1:] - jnp.einsum("kij,kj->ki", A, xbar[:-1]) - jnp.einsum("kij,kj->ki", B, ubar)
-    return xbar, xs_lin, c
+    # continuous-time residual of the homogeneous linear model: f - f_x x - f_u u
+    fx, fu = jax.vmap(continuous_jacobians, in_axes=(0, 0, None))(xbar[:-1], ubar, params)
+    f = jax.vmap(dynamics, in_axes=(0, 0, None))(xbar[:-1], ubar, params)
+    r = f - jnp.einsum("kij,kj->ki", fx, xbar[:-1]) - jnp.einsum("kij,kj->ki", fu, ubar)
+    return xbar, xs_lin, c, f, r
 
 
 _model_error_jit = jax.jit(_model_error_impl, static_argnames=("config",))
@@ -251,11 +257,13 @@ def lcsi_model_error(m, config, params=jaxdp.CraneParams()):
     compares with that rollout. Returns a dict: max over [0, tf] and value at
     tf of |th5_lin - th5| and |th6_lin - th6| [deg], the nonlinear quintic's
     max |th5|, |th6| [deg], and max_k |c_k| of the sway rows (the dropped
-    affine term) per step.
+    affine term) per step; and, in continuous time along the quintic, the rms
+    of th5'' and th6'' and of the part f - f_x x - f_u u of them that the
+    homogeneous model x' = f_x x + f_u u drops.
     """
-    xbar, xs_lin, c = _model_error_jit(m, params, config)
-    xbar, xs_lin, c = np.asarray(xbar), np.asarray(xs_lin), np.asarray(c)
+    xbar, xs_lin, c, f, r = (np.asarray(v) for v in _model_error_jit(m, params, config))
     d = np.abs(xs_lin - xbar)
+    rms = lambda v: float(np.sqrt(np.mean(v**2)))
     return {
         "th5_model_err_max_deg": float(d[:, 8].max() * DEG),
         "th6_model_err_max_deg": float(d[:, 10].max() * DEG),
@@ -265,6 +273,9 @@ def lcsi_model_error(m, config, params=jaxdp.CraneParams()):
         "th6_quintic_max_deg": float(np.abs(xbar[:, 10]).max() * DEG),
         "joint_rows_affine_max": float(np.abs(c[:, :8]).max()),
         "sway_rows_affine_max": float(np.abs(c[:, 8:]).max()),
+        # along the quintic: rms of th5'' and th6'' and of their dropped part f - f_x x - f_u u
+        "th5dd_rms": rms(f[:, 9]), "th5dd_dropped_rms": rms(r[:, 9]),
+        "th6dd_rms": rms(f[:, 11]), "th6dd_dropped_rms": rms(r[:, 11]),
     }
 
 
@@ -304,6 +315,22 @@ def write_csv(name: str, rows: list[dict], fields: list[str] | None = None) -> P
             wr.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()
                          if k in fields})
     log("wrote", path.relative_to(HERE.parent))
+    return path
+
+
+def savefig(fig, path: Path, dpi: int = 110) -> Path:
+    """Save a matplotlib figure as a small PNG (256-colour palette; line plots lose nothing)."""
+    import io
+
+    from PIL import Image
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    buf.seek(0)
+    img = Image.open(buf).convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    img.save(path, optimize=True)
+    log("wrote", path.relative_to(HERE.parent), f"({path.stat().st_size // 1024} KiB)")
     return path
 
 

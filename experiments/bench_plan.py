@@ -1,4 +1,4 @@
-"""Planning latency of one maneuver: jaxdp.plan (jitted) against plain NumPy/SciPy (issue 2, item 10).
+"""Planning latency of one maneuver: jaxdp.plan (jitted) against plain NumPy/SciPy (issue 2/10).
 
 For each N, in one process:
 
@@ -200,8 +200,8 @@ def table(rows, iterated):
         line = f"| {r['discretization']} | {r['N']} | {r['jax_ms']:.2f} | {r['compile_s']:.1f} |"
         if has_np:
             line += (
-                f" {r['numpy_scipy_ms']:.1f} | **{r['ratio_scipy']:.0f}** |"
-                f" {r['numpy_lapack_ms']:.1f} | **{r['ratio_lapack']:.0f}** |"
+                f" {r['numpy_scipy_ms']:.1f} | **{r['ratio_scipy']:.1f}** |"
+                f" {r['numpy_lapack_ms']:.1f} | **{r['ratio_lapack']:.1f}** |"
                 f" {r['jax_repeats']}/{r['numpy_scipy_repeats']} | {r['max_rel_diff_us']:.1e} |"
             )
         out.append(line)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 
 import _common as C
-from _common import jaxdp, log, np
+from _common import jaxdp, log
 
 import matplotlib  # noqa: E402
 
@@ -64,48 +64,49 @@ def _style(key, label):
     return {**STYLE[key], "label": label}
 
 
-def _res_label(label, ev, base, j):
-    key = ("th5", "th6")[j]
-    r = ev[f"{key}_res_deg"] / base[f"{key}_res_deg"]
-    return f"{label}: {ev[f'{key}_res_deg']:.2g}° ({100 * r:.3g}%)"
+def _res_label(label, ev, base):
+    r5 = ev["th5_res_deg"] / base["th5_res_deg"]
+    r6 = ev["th6_res_deg"] / base["th6_res_deg"]
+    return (f"{label}: residual θ5 {ev['th5_res_deg']:.2g}° ({100 * r5:.3g} %), "
+            f"θ6 {ev['th6_res_deg']:.2g}° ({100 * r6:.3g} %)")
 
 
 def fig4(m, curves, subtitle, path):
     tf = float(m.tf)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex="col",
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7.4),
                              gridspec_kw=dict(height_ratios=[1.4, 1]))
     base = curves[0][2]
     order = [c for c in curves if c[0] != "quintic"] + [curves[0]]
+    handles = {}
     for j, (idx, name) in enumerate(((8, "θ5"), (10, "θ6"))):
         top, bot = axes[0, j], axes[1, j]
         for key, label, ev in order[::-1]:
             t, x = ev["trajectory"]
             st = _style(key, label)
-            top.plot(t, x[:, idx] * C.DEG, **st)
+            (h,) = top.plot(t, x[:, idx] * C.DEG, **st)
+            handles[key] = (h, _res_label(label, ev, base))
             w = t >= tf
-            bot.plot(t[w], x[w, idx] * C.DEG, **{**st, "label": _res_label(label, ev, base, j)})
+            bot.plot(t[w], x[w, idx] * C.DEG, **st)
         for ax in (top, bot):
             ax.axvline(tf, color="k", ls="--", lw=0.9)
             ax.grid(alpha=0.3)
-        # zoom so that the LCSI residuals fill the lower panel
-        lim = 1.15 * max(ev[("th5_res_deg", "th6_res_deg")[j]] for k, _, ev in curves
-                         if k.startswith("lcsi"))
+        lim = 1.08 * max(ev[("th5_res_deg", "th6_res_deg")[j]] for _, _, ev in curves)
         bot.set_ylim(-lim, lim)
         bot.set_xlim(tf - 0.1, tf + 6.0)
         top.set_xlim(0.0, tf + 6.0)
-        top.set_title(f"{name} [deg]")
-        bot.set_title(f"{name} after tf (legend: residual, % of quintic)", fontsize=9)
+        top.set_title(f"{name} [deg]", fontsize=10)
+        bot.set_title(f"{name} after tf (zoom on the residual window)", fontsize=9)
         bot.set_xlabel("time [s]")
-        bot.legend(fontsize=7, loc="upper right", ncol=1, framealpha=0.85)
-    axes[0, 0].legend(fontsize=8, loc="upper right")
     axes[0, 0].set_ylabel("sway angle [deg]")
     axes[1, 0].set_ylabel("sway angle [deg]")
+    keys = [c[0] for c in curves]
+    fig.legend([handles[k][0] for k in keys], [handles[k][1] for k in keys], loc="lower center",
+               ncol=2, fontsize=8, frameon=False)
     fig.suptitle(f"Fig. 4 (reproduced): sway in maneuver A, LCSI vs LNT — {subtitle}",
                  fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    C.savefig(fig, path, DPI)
     plt.close(fig)
-    log("wrote", path.relative_to(C.HERE.parent))
 
 
 def fig5(m, curves, subtitle, path):
@@ -131,9 +132,8 @@ def fig5(m, curves, subtitle, path):
     ax.legend(fontsize=8)
     fig.suptitle(f"Fig. 5 (reproduced): θ2 in maneuver A — {subtitle}", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    C.savefig(fig, path, DPI)
     plt.close(fig)
-    log("wrote", path.relative_to(C.HERE.parent))
 
 
 def main(argv=None):

@@ -120,15 +120,14 @@ def _boom_tip_terms(q, qd, p: _P, cos, sin):
 
 
 def boom_tip_jacobian(q, params=None):
-    """Analytic Jacobian d(x_bt, y_bt, z_bt)/dq of eqs. 1-3 at joints q (..., 4), shape (..., 3, 4)."""
-    q = np.asarray(q)
-    J, _ = _boom_tip_terms(np.moveaxis(q, -1, 0), np.zeros_like(np.moveaxis(q, -1, 0)),
-                           _params(params), np.cos, np.sin)  # fmt: skip
+    """Analytic Jacobian d(x_bt, y_bt, z_bt)/dq of eqs. 1-3 at joints q (..., 4); (..., 3, 4)."""
+    q = np.moveaxis(np.asarray(q), -1, 0)
+    J, _ = _boom_tip_terms(q, np.zeros_like(q), _params(params), np.cos, np.sin)
     return np.stack([np.stack(np.broadcast_arrays(*row), -1) for row in J], -2)
 
 
 def boom_tip_acceleration(q, qd, qdd, params=None):
-    """Boom-tip acceleration J(q) qdd + (dJ/dt) qd, hand-derived; inputs (..., 4), output (..., 3)."""
+    """Boom-tip acceleration J(q) qdd + (dJ/dt) qd, hand-derived; inputs (..., 4), out (..., 3)."""
     q, qd, qdd = (np.moveaxis(np.asarray(a), -1, 0) for a in (q, qd, qdd))
     acc = _boom_tip_accel(q, qd, qdd, _params(params), np.cos, np.sin)
     return np.stack(np.broadcast_arrays(*acc), -1)

@@ -10,17 +10,22 @@ default: at small N the planner's own RK4 rollout is coarse, and that shows).
 
 Outputs: results/quality_vs_n.{json,csv}, figures/quality_vs_n.png.
 
-    python experiments/quality_vs_n.py                          # ~4 min on 2 cores
+    python experiments/quality_vs_n.py                          # 4-6 min on 2 cores (compiles)
     python experiments/quality_vs_n.py --steps 35 350 3500 --maneuvers A
     python experiments/quality_vs_n.py --lnt-euler-extra 35000  # also LNT euler at N = 35000
+    python experiments/quality_vs_n.py --plot-only              # redraw from the JSON
+
+About 42 compilations (N x method x discretization; maneuvers share them) take
+most of the time; JAX_COMPILATION_CACHE_DIR=/tmp/jaxdp-cache makes a rerun faster.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 
 import _common as C
-from _common import jaxdp, log, np
+from _common import jaxdp, log
 
 import matplotlib  # noqa: E402
 
@@ -95,9 +100,8 @@ def figure(rows, maneuvers, path):
     axes[0, 0].legend(fontsize=7, ncol=2)
     fig.suptitle("Plan quality against N (effort integral, p = 1e6; dotted: 5 %)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    C.savefig(fig, path, 110)
     plt.close(fig)
-    log("wrote", path.relative_to(C.HERE.parent))
 
 
 def markdown(rows, maneuvers):
@@ -134,7 +138,16 @@ def main(argv=None):
     ap.add_argument("--penalty", type=float, default=C.PAPER_PENALTY)
     ap.add_argument("--lnt-euler-extra", nargs="*", type=int, default=[],
                     help="extra N for LNT euler only (e.g. 35000, the paper's h = 0.1 ms)")
+    ap.add_argument("--plot-only", action="store_true",
+                    help="redraw the figure and tables from results/quality_vs_n.json")
     args = ap.parse_args(argv)
+
+    if args.plot_only:
+        rows = json.loads((C.RESULTS / "quality_vs_n.json").read_text())["rows"]
+        maneuvers = list(dict.fromkeys(r["maneuver"] for r in rows))
+        print(markdown(rows, maneuvers))
+        figure(rows, maneuvers, C.FIGURES / "quality_vs_n.png")
+        return
 
     rows, _ = measure(args.maneuvers, args.methods, args.discretizations, args.steps,
                       args.penalty)

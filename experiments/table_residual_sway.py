@@ -21,8 +21,9 @@ simulated by jaxdp.metrics.evaluate_jit with a <= 1 ms RK4 step.
 
 Outputs: results/table_residual_sway.{json,csv,md}, results/lcsi_diagnostics.{json,csv}.
 
-    python experiments/table_residual_sway.py                    # ~2-3 min on 2 cores
-    python experiments/table_residual_sway.py --paper-steps 3500 35000
+    python experiments/table_residual_sway.py                    # ~3 min on 2 cores
+    python experiments/table_residual_sway.py --paper-steps 3500 35000   # ~4.5 min
+    python experiments/table_residual_sway.py --only-diagnostics       # ~1 min
 """
 
 from __future__ import annotations
@@ -99,7 +100,7 @@ def diagnostics(cfg, maneuvers, extra_passes: int, penalties):
         me = d["model_error"]
         log(f"diag {name}: absolute-model error on the quintic at tf th5 "
             f"{me['th5_model_err_tf_deg']:.2f} deg, th6 {me['th6_model_err_tf_deg']:.2f} deg; "
-            f"LCSI+affine pass 4 ratio {aff[3]['th5_ratio']:.2e}/{aff[3]['th6_ratio']:.2e}")
+            f"LCSI+affine pass {len(aff)} ratio {aff[-1]['th5_ratio']:.2e}/{aff[-1]['th6_ratio']:.2e}")
     return out, rows
 
 
@@ -143,19 +144,23 @@ def main(argv=None):
     ap.add_argument("--diag-passes", type=int, default=8, help="LCSI passes in the diagnostics")
     ap.add_argument("--penalties", nargs="*", type=float, default=[1e1, 1e2, 1e4, 1e6, 1e8])
     ap.add_argument("--no-diagnostics", action="store_true")
+    ap.add_argument("--only-diagnostics", action="store_true", help="skip the main table")
     args = ap.parse_args(argv)
 
     rows = []
+    if args.only_diagnostics:
+        args.paper_steps, args.default_steps = [], []
     for N in args.paper_steps:
         rows += run_setting(f"paper (euler, sum, N={N})", C.paper_config(N), args.maneuvers)
     for N in args.default_steps:
         rows += run_setting(f"jaxdp defaults (rk4, integral, N={N})", C.default_config(N),
                             args.maneuvers)
-    C.write_json("table_residual_sway.json", {"machine": C.machine(), "rows": rows})
-    C.write_csv("table_residual_sway.csv", rows, ROW_FIELDS)
-    md = markdown(rows)
-    (C.RESULTS / "table_residual_sway.md").write_text(md)
-    print(md)
+    if rows:
+        C.write_json("table_residual_sway.json", {"machine": C.machine(), "rows": rows})
+        C.write_csv("table_residual_sway.csv", rows, ROW_FIELDS)
+        md = markdown(rows)
+        (C.RESULTS / "table_residual_sway.md").write_text(md)
+        print(md)
 
     if not args.no_diagnostics:
         cfg = C.default_config(args.diag_steps)

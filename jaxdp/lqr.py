@@ -109,7 +109,10 @@ def solve_lq(problem: LQProblem) -> LQSolution:
         problem.A, problem.B, problem.c, problem.Q, problem.R,
         problem.S, problem.y, problem.z, problem.eta,
     )  # fmt: skip
-    _, (K, k, W, v, zeta) = jax.lax.scan(_dp_step, terminal, stages, reverse=True)
+    # Full-precision products: on NVIDIA GPUs float32 matmuls default to TF32, which
+    # ruins the recursion at large penalties.
+    with jax.default_matmul_precision("highest"):
+        _, (K, k, W, v, zeta) = jax.lax.scan(_dp_step, terminal, stages, reverse=True)
     return LQSolution(
         K,
         k,
@@ -133,7 +136,8 @@ def rollout_lq(solution: LQSolution, problem: LQProblem, x0):
         return x_next, (x_next, u)
 
     stages = (solution.K, solution.k, problem.A, problem.B, problem.c)
-    _, (xs, us) = jax.lax.scan(body, x0, stages)
+    with jax.default_matmul_precision("highest"):
+        _, (xs, us) = jax.lax.scan(body, x0, stages)
     return jnp.concatenate([x0[None], xs], axis=0), us
 
 

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .crane.params import CraneParams
 from .maneuvers import Maneuver, initial_state
@@ -25,8 +26,8 @@ from .sim import simulate, simulate_hold
 __all__ = ["Metrics", "Trajectory", "evaluate", "default_substeps", "HOLD_TIME"]
 
 HOLD_TIME = 6.0  # s, the paper's residual-sway window
-_Q = jnp.array([0, 2, 4, 6])
-_QD = jnp.array([1, 3, 5, 7])
+_Q = np.array([0, 2, 4, 6])
+_QD = np.array([1, 3, 5, 7])
 
 
 class Metrics(NamedTuple):

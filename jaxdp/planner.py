@@ -80,7 +80,7 @@ class PlannerConfig(NamedTuple):
     effort: str = "integral"
     passes: int | None = None
     substeps: int = 1
-    tol: float = 1e-6
+    tol: float = 1e-4
 
     def validate(self) -> PlannerConfig:
         """Raise ValueError naming the offending field; return self with defaults filled in."""
@@ -252,7 +252,7 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
 
         alphas = jnp.asarray(_LINE_SEARCH, x0.dtype)
 
-        def iteration(carry, _):
+        def gauss_newton_step(carry):
             xs_hat, us_hat, J, done, count = carry
             A, B = lin(xs_hat, us_hat)
             prob = _deviation_problem(A, B, xs_hat, us_hat, ubar, x_goal, h, config)
@@ -274,14 +274,18 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
             Js = jax.vmap(cost_of)(trial_xs, trial_us)
             Js = jnp.where(jnp.isfinite(Js), Js, jnp.inf)
             best = jnp.argmin(Js)
-            accept = (Js[best] < J) & ~done
+            accept = Js[best] < J
             xs_new = jnp.where(accept, trial_xs[best], xs_hat)
             us_new = jnp.where(accept, trial_us[best], us_hat)
             J_new = jnp.where(accept, Js[best], J)
-            small = (J - J_new) <= config.tol * jnp.abs(J)
-            done_new = done | small
-            count_new = count + jnp.where(done, 0, 1)
-            return (xs_new, us_new, J_new, done_new, count_new), (J_new, terminal_error(xs_new))
+            done_new = (J - J_new) <= config.tol * jnp.abs(J)
+            return xs_new, us_new, J_new, done_new, count + 1
+
+        def iteration(carry, _):
+            # Once converged, later iterations are skipped: a real branch for a single plan
+            # on the CPU (early exit), a select under vmap; differentiable either way.
+            carry = jax.lax.cond(carry[3], lambda c: c, gauss_newton_step, carry)
+            return carry, (carry[2], terminal_error(carry[0]))
 
         J0 = problem_cost(xbar, ubar, ubar, x_goal, h, config)
         init = (xbar, ubar, J0, jnp.array(False), jnp.array(0))
@@ -293,7 +297,13 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
     return Plan(us, xs, ubar, xbar, h, cost, err, iterations, converged, finite)
 
 
-_plan_jit = jax.jit(_plan_impl, static_argnames=("config",))
+def _plan_full_precision(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
+    # float32 matmuls on NVIDIA GPUs default to TF32; the DP needs full float32.
+    with jax.default_matmul_precision("highest"):
+        return _plan_impl(m, params, config)
+
+
+_plan_jit = jax.jit(_plan_full_precision, static_argnames=("config",))
 
 
 def _is_concrete(tree) -> bool:

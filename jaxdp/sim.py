@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .crane.dynamics import dynamics
 from .crane.params import CraneParams
 
 __all__ = ["rk4_step", "euler_step", "simulate", "simulate_hold", "hold_state"]
 
-_JOINT_RATES = jnp.array([1, 3, 5, 7])
+_JOINT_RATES = np.array([1, 3, 5, 7])
 
 
 def rk4_step(x, u, h, params: CraneParams, substeps: int = 1):
