@@ -41,11 +41,15 @@ def rk4_step(x, u, h, params: CraneParams, substeps: int = 1):
 
 
 def euler_step(x, u, h, params: CraneParams, substeps: int = 1):
-    """One explicit-Euler step (eq. 31), the paper's discretization, for comparison."""
+    """One zero-order-hold step by `substeps` explicit-Euler steps (eq. 31), for comparison."""
     dt = h / substeps
-    for _ in range(substeps):
-        x = x + dt * dynamics(x, u, params)
-    return x
+
+    def body(x, _):
+        return x + dt * dynamics(x, u, params), None
+
+    if substeps == 1:
+        return body(x, None)[0]
+    return jax.lax.scan(body, x, None, length=substeps)[0]
 
 
 def simulate(x0, us, h, params: CraneParams, substeps: int = 1, step=rk4_step):
