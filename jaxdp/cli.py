@@ -72,7 +72,9 @@ example: jaxdp plan --maneuver B --steps 350 --json -
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxdp`` argument parser (subcommand ``plan``)."""
     from . import __version__
-    from .planner import PlannerConfig
+    from .linearize import DISCRETIZATIONS
+    from .maneuvers import MANEUVERS
+    from .planner import EFFORTS, METHODS, PlannerConfig
 
     parser = argparse.ArgumentParser(
         prog="jaxdp",
@@ -97,20 +99,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--maneuver",
         required=True,
         type=str.upper,
-        choices=("A", "B", "C"),
+        choices=tuple(MANEUVERS),
         help="the paper's maneuver (Table II; C starts with Table III's sway)",
     )
     p.add_argument(
         "--method",
-        default="iterated",
-        choices=("lnt", "lcsi", "iterated"),
+        default=defaults.method,
+        choices=METHODS,
         help="lnt: one DP pass about the quintic (paper); lcsi: passes about the current "
         "states and inputs (paper); iterated: LNT repeated to convergence (default)",
     )
     p.add_argument(
         "--discretization",
-        default="rk4",
-        choices=("rk4", "euler"),
+        default=defaults.discretization,
+        choices=DISCRETIZATIONS,
         help="linearized step model: Jacobian of the RK4 step (default) or Euler, eq. 35",
     )
     p.add_argument("--tf", type=float, default=3.5, help="maneuver time [s], > 0 (default 3.5)")
@@ -126,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--effort",
         default=defaults.effort,
-        choices=("integral", "sum"),
+        choices=EFFORTS,
         help="effort term weighted by h (integral, default) or as printed in eq. 27 (sum)",
     )
     p.add_argument(

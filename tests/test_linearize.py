@@ -1,0 +1,41 @@
+"""Discrete linearizations A_k, B_k (eq. 35 and the RK4 step) against finite differences."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdp
+from jaxdp.linearize import linearize
+from jaxdp.sim import euler_step, rk4_step
+
+P = jaxdp.CraneParams()
+
+
+@pytest.mark.parametrize("discretization, step", [("euler", euler_step), ("rk4", rk4_step)])
+def test_discrete_jacobians_match_central_differences(discretization, step):
+    m = jaxdp.maneuver("C")
+    us, xs = jaxdp.plan_quintic(m, P, steps=10)
+    h = m.tf / 10
+    A, B = linearize(xs, us, h, P, discretization)
+    eps = 1e-6
+    for k in (0, 4, 9):
+        F = lambda x, u: step(x, u, h, P)
+        fd_A = np.stack([(F(xs[k] + eps * e, us[k]) - F(xs[k] - eps * e, us[k])) / (2 * eps) for e in jnp.eye(12)], 1)
+        fd_B = np.stack([(F(xs[k], us[k] + eps * e) - F(xs[k], us[k] - eps * e)) / (2 * eps) for e in jnp.eye(4)], 1)
+        np.testing.assert_allclose(A[k], fd_A, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(B[k], fd_B, rtol=1e-6, atol=1e-8)
+
+
+def test_euler_is_eq_35():
+    x = jax.random.normal(jax.random.PRNGKey(0), (1, 12))
+    u = jax.random.normal(jax.random.PRNGKey(1), (1, 4))
+    A, B = linearize(x, u, 0.01, P, "euler")
+    fx, fu = jax.jacfwd(jaxdp.dynamics, argnums=(0, 1))(x[0], u[0], P)
+    np.testing.assert_allclose(A[0], np.eye(12) + 0.01 * fx, rtol=1e-14)
+    np.testing.assert_allclose(B[0], 0.01 * fu, rtol=1e-14)
+
+
+def test_unknown_discretization():
+    with pytest.raises(ValueError, match="discretization must be one of"):
+        linearize(jnp.zeros((2, 12)), jnp.zeros((1, 4)), 0.1, P, "midpoint")
