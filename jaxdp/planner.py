@@ -147,15 +147,19 @@ def problem_cost(xs, us, ref_us, x_goal, h, config: PlannerConfig):
     return 0.5 * w * jnp.sum((us - ref_us) ** 2) + 0.5 * config.penalty * err @ err
 
 
-def _deviation_problem(A, B, xs, us, ref_us, x_goal, h, config: PlannerConfig) -> LQProblem:
-    """LQ problem in dx = x - x_hat, du = u - u_hat about a rollout (x_hat, u_hat) (eqs. 33-37)."""
-    N, nx = A.shape[0], A.shape[1]
-    nu = B.shape[-1]
+def _penalty_problem(A, B, input_offset, terminal_offset, h, config: PlannerConfig) -> LQProblem:
+    """The LQ form of eq. 27 in the DP's variables (v_k, z_k) with z_{k+1} = A_k z_k + B_k v_k:
+
+        sum_k (w / 2) |v_k + d_k|^2 + (p / 2) |z_N + e|^2,
+
+    d = `input_offset` (N, nu), e = `terminal_offset` (nx,). About a rollout (x_hat, u_hat)
+    (LNT, iterated; eqs. 33-37): v = u - u_hat, z = x - x_hat, d = u_hat - r, e = x_hat_N - x_f.
+    In absolute variables (LCSI; eqs. 12, 28): v = u, z = x, d = 0, e = -x_f.
+    """
+    N, nx, nu = B.shape
     w = _effort_weight(h, config)
     p = config.penalty
     dtype = A.dtype
-    du_ref = us - ref_us
-    err = xs[-1] - x_goal  # x_N* - x_f* of eq. 37
     return LQProblem(
         A=A,
         B=B,
@@ -164,35 +168,23 @@ def _deviation_problem(A, B, xs, us, ref_us, x_goal, h, config: PlannerConfig) -
         R=jnp.zeros((N, nx, nu), dtype),
         S=jnp.broadcast_to(w * jnp.eye(nu, dtype=dtype), (N, nu, nu)),
         y=jnp.zeros((N, nx), dtype),
-        z=w * du_ref,
-        eta=0.5 * w * jnp.sum(du_ref**2, axis=-1),
+        z=w * input_offset,
+        eta=0.5 * w * jnp.sum(input_offset**2, axis=-1),
         QN=p * jnp.eye(nx, dtype=dtype),  # eq. 28
-        yN=p * err,
-        etaN=0.5 * p * err @ err,
+        yN=p * terminal_offset,
+        etaN=0.5 * p * terminal_offset @ terminal_offset,
     )
+
+
+def _deviation_problem(A, B, xs, us, ref_us, x_goal, h, config: PlannerConfig) -> LQProblem:
+    """LQ problem in dx = x - x_hat, du = u - u_hat about a rollout (x_hat, u_hat) (eqs. 33-37)."""
+    return _penalty_problem(A, B, us - ref_us, xs[-1] - x_goal, h, config)
 
 
 def _absolute_problem(A, B, x_goal, h, config: PlannerConfig) -> LQProblem:
     """LQ problem of eqs. 12, 27, 28 in absolute x and u (the LCSI form)."""
-    N, nx = A.shape[0], A.shape[1]
-    nu = B.shape[-1]
-    w = _effort_weight(h, config)
-    p = config.penalty
-    dtype = A.dtype
-    return LQProblem(
-        A=A,
-        B=B,
-        c=jnp.zeros((N, nx), dtype),
-        Q=jnp.zeros((N, nx, nx), dtype),
-        R=jnp.zeros((N, nx, nu), dtype),
-        S=jnp.broadcast_to(w * jnp.eye(nu, dtype=dtype), (N, nu, nu)),
-        y=jnp.zeros((N, nx), dtype),
-        z=jnp.zeros((N, nu), dtype),
-        eta=jnp.zeros((N,), dtype),
-        QN=p * jnp.eye(nx, dtype=dtype),
-        yN=-p * x_goal,  # eq. 28
-        etaN=0.5 * p * x_goal @ x_goal,
-    )
+    zero_offset = jnp.zeros((B.shape[0], B.shape[2]), B.dtype)
+    return _penalty_problem(A, B, zero_offset, -x_goal, h, config)
 
 
 def _nominal(m: Maneuver, params: CraneParams, config: PlannerConfig):
