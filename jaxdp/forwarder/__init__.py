@@ -1,0 +1,18 @@
+"""High-fidelity evaluation of crane plans in MuJoCo (issue 3).
+
+`model`: the MJCF model of the crane and grapple built from `CraneParams`
+(variants "paper" and "physical"), its loader and the state conversions.
+`prescribed`: the grapple's sway simulated by MuJoCo with the crane joints
+driven exactly along a held-input plan (`simulate_prescribed` on CPU MuJoCo,
+`simulate_prescribed_mjx` in MJX).
+
+Importing this package does not import mujoco (nor mujoco.mjx); the functions do.
+"""
+
+from .model import ACTUATED_JOINTS as ACTUATED_JOINTS
+from .model import VARIANTS as VARIANTS
+from .model import build_mjcf as build_mjcf
+from .model import joint_addresses as joint_addresses
+from .model import load_model as load_model
+from .model import qpos_qvel_to_state as qpos_qvel_to_state
+from .model import state_to_qpos_qvel as state_to_qpos_qvel
