@@ -16,3 +16,6 @@ from .model import joint_addresses as joint_addresses
 from .model import load_model as load_model
 from .model import qpos_qvel_to_state as qpos_qvel_to_state
 from .model import state_to_qpos_qvel as state_to_qpos_qvel
+from .prescribed import Prescribed as Prescribed
+from .prescribed import simulate_prescribed as simulate_prescribed
+from .prescribed import simulate_prescribed_mjx as simulate_prescribed_mjx
