@@ -308,3 +308,15 @@ def qpos_qvel_to_state(model, qpos, qvel):
     x[8], x[9] = th5, th5d
     x[10], x[11] = qpos[adr["th6"][0]], qvel[adr["th6"][1]]
     return x
+
+
+def full_mass_matrix(model, data, out=None):
+    """The dense joint-space mass matrix M (nv, nv) of `data` (after mj_fwdPosition or mj_forward)."""
+    import mujoco
+
+    out = np.zeros((model.nv, model.nv)) if out is None else out
+    if hasattr(data, "qM"):  # mujoco 3.x: mj_fullM(m, dst, qM)
+        mujoco.mj_fullM(model, out, data.qM)
+    else:  # mujoco >= 4: mj_fullM(m, d, dst)
+        mujoco.mj_fullM(model, data, out)
+    return out

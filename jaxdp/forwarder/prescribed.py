@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .model import ACTUATED_JOINTS, joint_addresses, qpos_qvel_to_state, state_to_qpos_qvel
+from .model import ACTUATED_JOINTS, full_mass_matrix, joint_addresses, qpos_qvel_to_state, state_to_qpos_qvel
 
 __all__ = ["Prescribed", "held_segments", "simulate_prescribed", "simulate_prescribed_mjx"]
 
@@ -126,10 +126,7 @@ class _PassiveDynamics:
         d.qvel[self.pas_dof] = s[2:]
         mj.mj_fwdPosition(m, d)
         mj.mj_fwdVelocity(m, d)
-        if hasattr(d, "qM"):  # mujoco 3.x: mj_fullM(m, dst, qM)
-            mj.mj_fullM(m, self.M, d.qM)
-        else:  # mujoco >= 4: mj_fullM(m, d, dst)
-            mj.mj_fullM(m, d, self.M)
+        full_mass_matrix(m, d, self.M)
         p, r = self.pas_dof, self.pres_dof
         rhs = d.qfrc_passive[p] - d.qfrc_bias[p] - self.M[np.ix_(p, r)] @ np.asarray(a)
         acc = np.linalg.solve(self.M[np.ix_(p, p)], rhs)
