@@ -22,8 +22,9 @@ tests/test_dynamics.py against an independent autodiff Lagrangian):
 * each equation reads  d/dt(dT/dq') - dT/dq + dV/dq = -b q'  for q = th5, th6,
   i.e. the viscous damper b5 acts on th5 measured from F_C1 (a frame that turns
   only with th1, not with the boom), and b6 on th6 relative to F_G5. A physical
-  hinge fixed to the boom tip would damp the angle relative to the tip's full
-  orientation instead; the paper's form is the one used here.
+  hinge fixed to the boom tip damps the angle relative to the tip instead,
+  -b5 (th5' - th2' - th3'): `CraneParams(hinge_coupling=1.0)` selects it (checked
+  against the MuJoCo model's "physical" variant). The paper's form is the default.
 """
 
 from __future__ import annotations
@@ -79,7 +80,9 @@ def sway_accelerations(x, u, params: CraneParams):
         )
     )
     inertia5 = p.m0 * p.l0**2 + p.m * l3**2
-    th5dd = -(p.b5 * th5d + rest5) / inertia5
+    # The damper's angle: th5 from F_C1 (paper, coupling 0) or relative to the boom tip (1).
+    damped_rate5 = th5d - p.hinge_coupling * (qd[1] + qd[2])
+    th5dd = -(p.b5 * damped_rate5 + rest5) / inertia5
 
     # eq. 11, likewise.
     rest6 = p.m * p.l2 * (

@@ -49,6 +49,10 @@ class CraneParams(NamedTuple):
         (point MC) [kg]. This is the field to vary for a payload.
       b5, b6: viscous damping of the passive joints [N m s/rad].
       g: gravitational acceleration [m/s^2].
+      hinge_coupling: which angle the th5 damper acts on: 0 (default) the paper's eq. 10,
+        -b5 th5' with th5 measured from F_C1 (a frame turning with th1 only); 1 a physical
+        hinge fixed to the boom tip, -b5 (th5' - th2' - th3'), the angle relative to the
+        tip (the MuJoCo model's "physical" variant). A float, so it can be traced.
       joint_lower, joint_upper: ranges of (th1 [rad], th2 [rad], th3 [rad],
         d4 [m]). Assumptions, not from the paper: slew +-180 deg, lift -45..85
         deg, fold -160..60 deg, telescope 0..2.5 m extension beyond d4cte.
@@ -67,5 +71,6 @@ class CraneParams(NamedTuple):
     b5: float = 200.0
     b6: float = 250.0
     g: float = 9.81
+    hinge_coupling: float = 0.0
     joint_lower: tuple = (-180.0 * _DEG, -45.0 * _DEG, -160.0 * _DEG, 0.0)
     joint_upper: tuple = (180.0 * _DEG, 85.0 * _DEG, 60.0 * _DEG, 2.5)
