@@ -245,7 +245,7 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
         alphas = jnp.asarray(_LINE_SEARCH, x0.dtype)
 
         def gauss_newton_step(carry):
-            xs_hat, us_hat, J, done, count = carry
+            xs_hat, us_hat, J, _, count = carry
             A, B = lin(xs_hat, us_hat)
             prob = _deviation_problem(A, B, xs_hat, us_hat, ubar, x_goal, h, config)
             sol = solve_lq(prob)

@@ -24,32 +24,31 @@ __all__ = ["rk4_step", "euler_step", "simulate", "simulate_hold", "hold_state"]
 _JOINT_RATES = np.array([1, 3, 5, 7])
 
 
+def _repeat(single_step, x, substeps: int):
+    """Apply `single_step(x) -> x` `substeps` times (a `lax.scan` unless once)."""
+    if substeps == 1:
+        return single_step(x)
+    return jax.lax.scan(lambda x, _: (single_step(x), None), x, None, length=substeps)[0]
+
+
 def rk4_step(x, u, h, params: CraneParams, substeps: int = 1):
     """One zero-order-hold step of length h, by `substeps` RK4 steps of h / substeps."""
     dt = h / substeps
 
-    def body(x, _):
+    def single_step(x):
         k1 = dynamics(x, u, params)
         k2 = dynamics(x + 0.5 * dt * k1, u, params)
         k3 = dynamics(x + 0.5 * dt * k2, u, params)
         k4 = dynamics(x + dt * k3, u, params)
-        return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), None
+        return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
-    if substeps == 1:
-        return body(x, None)[0]
-    return jax.lax.scan(body, x, None, length=substeps)[0]
+    return _repeat(single_step, x, substeps)
 
 
 def euler_step(x, u, h, params: CraneParams, substeps: int = 1):
     """One zero-order-hold step by `substeps` explicit-Euler steps (eq. 31), for comparison."""
     dt = h / substeps
-
-    def body(x, _):
-        return x + dt * dynamics(x, u, params), None
-
-    if substeps == 1:
-        return body(x, None)[0]
-    return jax.lax.scan(body, x, None, length=substeps)[0]
+    return _repeat(lambda x: x + dt * dynamics(x, u, params), x, substeps)
 
 
 def simulate(x0, us, h, params: CraneParams, substeps: int = 1, step=rk4_step):

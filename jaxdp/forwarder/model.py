@@ -60,6 +60,8 @@ __all__ = [
     "load_model",
     "default_xml_path",
     "joint_addresses",
+    "crane_addresses",
+    "full_mass_matrix",
     "has_leveling",
     "state_to_qpos_qvel",
     "qpos_qvel_to_state",
@@ -320,3 +322,12 @@ def full_mass_matrix(model, data, out=None):
     else:  # mujoco >= 4: mj_fullM(m, d, dst)
         mujoco.mj_fullM(model, data, out)
     return out
+
+
+def crane_addresses(model):
+    """qpos and dof addresses of the four crane joints th1, th2, th3, d4: two int arrays (4,)."""
+    adr = joint_addresses(model)
+    return (
+        np.array([adr[n][0] for n in ACTUATED_JOINTS]),
+        np.array([adr[n][1] for n in ACTUATED_JOINTS]),
+    )

@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .model import ACTUATED_JOINTS, full_mass_matrix, joint_addresses, qpos_qvel_to_state, state_to_qpos_qvel
+from .model import ACTUATED_JOINTS, crane_addresses, full_mass_matrix, joint_addresses, qpos_qvel_to_state, state_to_qpos_qvel
 
 __all__ = ["Prescribed", "held_segments", "simulate_prescribed", "simulate_prescribed_mjx"]
 
@@ -103,8 +103,7 @@ class _PassiveDynamics:
         self.data = mujoco.MjData(model)
         adr = joint_addresses(model)
         self.level = "level" in adr
-        self.act_qpos = np.array([adr[n][0] for n in ACTUATED_JOINTS])
-        self.act_dof = np.array([adr[n][1] for n in ACTUATED_JOINTS])
+        self.act_qpos, self.act_dof = crane_addresses(model)
         self.pas_qpos = np.array([adr["th5"][0], adr["th6"][0]])
         self.pas_dof = np.array([adr["th5"][1], adr["th6"][1]])
         pres = list(self.act_dof) + ([adr["level"][1]] if self.level else [])

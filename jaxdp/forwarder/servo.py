@@ -31,10 +31,10 @@ import numpy as np
 
 from ..crane.params import CraneParams
 from .model import (
-    ACTUATED_JOINTS,
+    crane_addresses,
     full_mass_matrix,
-    joint_addresses,
-    load_model, qpos_qvel_to_state,
+    load_model,
+    qpos_qvel_to_state,
     state_to_qpos_qvel,
 )
 
@@ -101,7 +101,7 @@ def _gains(model, x0, gains: ServoGains):
     data.qpos[:], data.qvel[:] = state_to_qpos_qvel(model, x0)
     mujoco.mj_forward(model, data)
     M = full_mass_matrix(model, data)
-    dofs = [joint_addresses(model)[n][1] for n in ACTUATED_JOINTS]
+    _, dofs = crane_addresses(model)
     inertia = M[dofs, dofs]
     w = 2 * np.pi * bw
     return inertia * w**2, 2 * zeta * inertia * w
@@ -112,7 +112,7 @@ def _gravity_load(model, q_cmd):
     import mujoco
 
     data = mujoco.MjData(model)
-    dofs = [joint_addresses(model)[n][1] for n in ACTUATED_JOINTS]
+    _, dofs = crane_addresses(model)
     out = np.empty_like(q_cmd)
     x = np.zeros(12)
     for i, q in enumerate(q_cmd):
@@ -160,9 +160,7 @@ def simulate_servo(
         raise ValueError("q_cmd and qd_cmd must be finite")
     kp, kv = _gains(model, np.asarray(x0, float), gains)
     tau_g = _gravity_load(model, q_cmd)
-    adr = joint_addresses(model)
-    qadr = [adr[n][0] for n in ACTUATED_JOINTS]
-    dofs = [adr[n][1] for n in ACTUATED_JOINTS]
+    qadr, dofs = crane_addresses(model)
     data = mujoco.MjData(model)
     data.qpos[:], data.qvel[:] = state_to_qpos_qvel(model, x0)
     mujoco.mj_forward(model, data)
