@@ -28,7 +28,7 @@ import os
 import sys
 import time
 
-__all__ = ["main", "build_parser", "format_table", "PlanFailed"]
+__all__ = ["main", "build_parser", "format_table", "format_evaluate_table", "PlanFailed"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 _DEG = math.pi / 180.0
@@ -41,6 +41,34 @@ class PlanFailed(RuntimeError):
 
 
 # --------------------------------------------------------------------------- parsing
+
+_EVALUATE_EPILOG = """\
+The DP plan and the quintic get the same kind of command (--command), so the
+ratio compares plans. Residual sway = max |th5|, |th6| in the simulator over
+[tf, tf + 6 s]. With --hinge physical (default) the DP plans on the simulator's
+hinge damping; the paper's damping form is --hinge paper.
+
+output (unless --no-files), in --out DIR:
+  command.csv          the 60 Hz joint positions commanded for the DP plan
+                       (time, th1, th2, th3, d4; s, rad, m)
+  command_quintic.csv  the same for the quintic
+  simulation.npz       t, x_dp, x_quintic (simulated states, eq. 23, every 10 ms),
+                       samples_t, samples_q_dp, samples_q_quintic, us, quintic_us
+  simulation.csv       t, th1..d4 and th5, th6 of both runs (SI units)
+  sway_joints.png      simulated sway and joints, quintic vs DP
+  summary.json         the JSON summary (also --json FILE, '-' = stdout)
+
+JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]} measured in
+  the simulator, ratio, equations {residual_sway_deg, ratio} (the same plans on
+  jaxdp's equations), diverged {quintic, dp}, sim, command, interpolation,
+  hinge, servo {bandwidth_hz, damping_ratio}, payload_mass, simulate_seconds,
+  plan_seconds, method, steps, tf, maneuver, files.
+
+exit codes: 0 ok, 2 bad input, 1 a plan that is not finite or a simulation
+  that diverged.
+
+example: jaxdp evaluate --maneuver B --json -
+"""
 
 
 _PLAN_EPILOG = """\
@@ -69,31 +97,12 @@ example: jaxdp plan --maneuver B --steps 350 --json -
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``jaxdp`` argument parser (subcommand ``plan``)."""
-    from . import __version__
+def _add_plan_arguments(p, command: str) -> None:
+    """The options `plan` and `evaluate` share (maneuver, planner, output)."""
     from .linearize import DISCRETIZATIONS
     from .maneuvers import MANEUVERS
     from .planner import EFFORTS, METHODS, PlannerConfig
 
-    parser = argparse.ArgumentParser(
-        prog="jaxdp",
-        description="Dynamic-programming anti-sway trajectory planning for a forestry crane "
-        "(Jebellat & Sharf), in JAX.",
-    )
-    parser.add_argument("--version", action="version", version=f"jaxdp {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
-    p = sub.add_parser(
-        "plan",
-        help="plan one maneuver by DP and compare it with the quintic baseline",
-        description="Plan one maneuver (Table II A, B or C, optionally with custom start, "
-        "goal or initial sway) by dynamic programming; compare its residual sway, peak "
-        "joint rates and accelerations with the quintic (5OP) baseline; write the "
-        "trajectory, a plot and a JSON summary.",
-        epilog=_PLAN_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
     defaults = PlannerConfig()
     p.add_argument(
         "--maneuver",
@@ -154,8 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         metavar="DIR",
         default=None,
-        help="folder for the files (default: out/plan_<MANEUVER>_<METHOD>, relative to the "
-        "current folder)",
+        help=f"folder for the files (default: out/{command}_<MANEUVER>_<METHOD>, relative to "
+        "the current folder)",
     )
     p.add_argument("--no-files", action="store_true", help="write no files (except --json FILE)")
     p.add_argument(
@@ -172,7 +181,90 @@ def build_parser() -> argparse.ArgumentParser:
         help="array precision (default float64: the CLI enables jax_enable_x64)",
     )
     p.add_argument("--quiet", action="store_true", help="print no table")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``jaxdp`` argument parser (subcommand ``plan``)."""
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="jaxdp",
+        description="Dynamic-programming anti-sway trajectory planning for a forestry crane "
+        "(Jebellat & Sharf), in JAX.",
+    )
+    parser.add_argument("--version", action="version", version=f"jaxdp {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser(
+        "plan",
+        help="plan one maneuver by DP and compare it with the quintic baseline",
+        description="Plan one maneuver (Table II A, B or C, optionally with custom start, "
+        "goal or initial sway) by dynamic programming; compare its residual sway, peak "
+        "joint rates and accelerations with the quintic (5OP) baseline; write the "
+        "trajectory, a plot and a JSON summary.",
+        epilog=_PLAN_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_plan_arguments(p, "plan")
     p.set_defaults(func=_cmd_plan)
+
+    e = sub.add_parser(
+        "evaluate",
+        help="plan one maneuver and execute it and the quintic in the MuJoCo simulator",
+        description="Plan one maneuver by DP (as `jaxdp plan`), turn the DP plan and the "
+        "quintic into 60 Hz joint-position commands, execute both on position servos of the "
+        "MuJoCo forwarder model (physical hinge, 1 ms physics) and report the residual sway "
+        "measured in the simulator (the paper's Section IV-B/C check).",
+        epilog=_EVALUATE_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_plan_arguments(e, "evaluate")
+    from .forwarder.batch import SIMULATORS
+    from .forwarder.feedforward import COMMANDS
+
+    e.add_argument(
+        "--sim",
+        default="mujoco",
+        choices=SIMULATORS,
+        help="mujoco: C MuJoCo on the CPU (default); mjx: MuJoCo MJX under JAX (GPU; slow "
+        "on a CPU, where it compiles for about 20 s and steps about 100 times slower)",
+    )
+    e.add_argument(
+        "--command",
+        default="servo-aware",
+        choices=COMMANDS,
+        help="how a plan becomes 60 Hz samples: plain (the paper's: the planned positions), "
+        "servo-aware (default: corrected through the servo and the machine's inverse "
+        "dynamics), ilc (servo-aware, then learning iterations on the simulator)",
+    )
+    e.add_argument(
+        "--interpolation",
+        default="linear",
+        choices=("linear", "hold"),
+        help="between 60 Hz samples: linear (default) or hold (zero-order hold)",
+    )
+    e.add_argument(
+        "--hinge",
+        default="physical",
+        choices=("physical", "paper"),
+        help="the damping model the DP plans on: physical (default; the simulator's hinge, "
+        "hinge_coupling = 1) or paper (eq. 10 as printed; the plan then meets a model it did "
+        "not assume)",
+    )
+    e.add_argument(
+        "--bandwidth",
+        type=float,
+        default=4.0,
+        help="servo bandwidth [Hz] of all four joints, > 0 (default 4, critically damped)",
+    )
+    e.add_argument(
+        "--payload",
+        type=float,
+        default=None,
+        help="simulated payload mass m [kg] (grapple and logs), > 0 (default Table I's "
+        "495); the plan keeps assuming 495",
+    )
+    e.set_defaults(func=_cmd_evaluate)
     return parser
 
 
@@ -444,13 +536,13 @@ def _write_files(outdir: str, m, summary: dict, arrays: dict) -> dict:
 # --------------------------------------------------------------------------- output
 
 
-def _row(label: str, q, d, ratio: bool, fmt="{:>12.4g}") -> str:
+def _row(label: str, q, d, ratio: bool, fmt="{:>12.4g}", width: int = 33) -> str:
     cells = [fmt.format(q), fmt.format(d)]
     if ratio:
         cells.append(fmt.format(d / q) if q > 0 else f"{'-':>12}")
     else:
         cells.append(f"{'':>12}")
-    return f"{label:<33}" + " ".join(cells)
+    return f"{label:<{width}}" + " ".join(cells)
 
 
 def format_table(summary: dict) -> str:
@@ -515,6 +607,161 @@ def _cmd_plan(args) -> int:
     if not args.no_files:
         outdir = args.out or os.path.join("out", f"plan_{name}_{config.method}")
         summary["files"] = _write_files(outdir, m, summary, arrays)
+    return _emit(args, summary, format_table)
+
+
+def _cmd_evaluate(args) -> int:
+    try:
+        if not (math.isfinite(args.bandwidth) and args.bandwidth > 0):
+            raise ValueError(f"--bandwidth must be a finite number of Hz > 0, got {args.bandwidth!r}")
+        if args.payload is not None and not (math.isfinite(args.payload) and args.payload > 0):
+            raise ValueError(f"--payload must be a finite mass in kg > 0, got {args.payload!r}")
+        name, m, params, config, custom = _setup(args)
+    except ValueError as e:
+        _error(str(e))
+        return EXIT_USAGE
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        _error("jaxdp evaluate needs MuJoCo: pip install 'jaxdp-crane[sim]'")
+        return EXIT_FAILED
+    import numpy as np
+
+    from .forwarder.evaluate import simulate_plans
+    from .forwarder.servo import ServoGains
+
+    plan_params = params._replace(hinge_coupling=1.0 if args.hinge == "physical" else 0.0)
+    try:
+        summary, arrays = _run(name, m, plan_params, config, custom)
+    except PlanFailed as e:
+        _error(str(e))
+        return EXIT_FAILED
+    sim_params = params if args.payload is None else params._replace(m=args.payload)
+    gains = ServoGains(bandwidth_hz=(args.bandwidth,) * 4)
+    t0 = time.perf_counter()
+    run = simulate_plans(
+        {"quintic": arrays["quintic_us"], "dp": arrays["us"]},
+        m,
+        sim_params,
+        sim=args.sim,
+        command=args.command,
+        mode=args.interpolation,
+        gains=gains,
+        hold=_HOLD_TIME,
+    )
+    sim_seconds = time.perf_counter() - t0
+    equations = {"residual_sway_deg": summary["residual_sway_deg"], "ratio": summary["ratio"]}
+    res = np.degrees(run.residual_sway)
+    residual = {"quintic": res[0].tolist(), "dp": res[1].tolist()}
+    summary.update(
+        command="evaluate",
+        residual_sway_deg=residual,
+        ratio=[_finite_or_none(d / q) if q > 0 else None for d, q in zip(res[1], res[0])],
+        equations=equations,
+        diverged={"quintic": bool(run.diverged[0]), "dp": bool(run.diverged[1])},
+        sim=args.sim,
+        command_kind=args.command,
+        interpolation=args.interpolation,
+        hinge=args.hinge,
+        servo={"bandwidth_hz": list(gains.bandwidth_hz), "damping_ratio": list(gains.damping_ratio),
+               "timestep": 1e-3, "rate_hz": 60.0},
+        payload_mass=float(sim_params.m),
+        simulate_seconds=sim_seconds,
+    )
+    summary["units"]["residual_sway_deg"] = "deg (th5, th6), measured in the simulator"
+    if run.diverged.any() or not np.all(np.isfinite(res)):
+        _error(f"the simulation diverged (quintic {bool(run.diverged[0])}, dp "
+               f"{bool(run.diverged[1])}); try a lower --bandwidth")
+        return EXIT_FAILED
+    if not args.no_files:
+        outdir = args.out or os.path.join("out", f"evaluate_{name}_{config.method}")
+        summary["files"] = _write_sim_files(outdir, m, summary, arrays, run)
+    return _emit(args, summary, format_evaluate_table)
+
+
+def _write_sim_files(outdir: str, m, summary: dict, arrays: dict, run) -> dict:
+    import numpy as np
+
+    from . import plotting
+    from .command import CommandedTrajectory, write_command_csv
+
+    os.makedirs(outdir, exist_ok=True)
+    files = {}
+    for i, label in enumerate(run.labels):
+        path = os.path.join(outdir, "command.csv" if label == "dp" else f"command_{label}.csv")
+        write_command_csv(path, CommandedTrajectory(run.samples_t, run.samples_q[i], run.samples_qd[i]))
+        files["command_csv" if label == "dp" else f"command_{label}_csv"] = path
+    npz = os.path.join(outdir, "simulation.npz")
+    np.savez(
+        npz,
+        t=run.t,
+        x_dp=run.x[1],
+        x_quintic=run.x[0],
+        samples_t=run.samples_t,
+        samples_q_dp=run.samples_q[1],
+        samples_q_quintic=run.samples_q[0],
+        us=arrays["us"],
+        quintic_us=arrays["quintic_us"],
+        info=json.dumps({k: v for k, v in summary.items() if k != "files"}),
+    )
+    csv_path = os.path.join(outdir, "simulation.csv")
+    cols = ["t"] + [f"{lab}_{n}" for lab in ("quintic", "dp") for n in _JOINTS + ("th5", "th6")]
+    table = np.column_stack(
+        [run.t] + [run.x[i][:, [0, 2, 4, 6, 8, 10]] for i in range(2)]
+    )
+    np.savetxt(csv_path, table, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    r = summary["residual_sway_deg"]
+    png = os.path.join(outdir, "sway_joints.png")
+    title = (
+        f"Maneuver {summary['maneuver']['name']} in MuJoCo ({summary['sim']}, "
+        f"{summary['command_kind']} 60 Hz command, {summary['interpolation']}): "
+        f"{summary['method']} DP vs quintic\nresidual sway th5 / th6 after tf: quintic "
+        f"{r['quintic'][0]:.3g} / {r['quintic'][1]:.3g} deg, DP {r['dp'][0]:.2g} / "
+        f"{r['dp'][1]:.2g} deg"
+    )
+    tf = summary["tf"]
+    plotting.plot_plan(
+        run.t,
+        {"quintic (5OP)": run.x[0], f"DP ({summary['method']})": run.x[1]},
+        tf,
+        png,
+        sway_t_end=tf + _HOLD_TIME,
+        joints_t_end=tf * 1.2,
+        title=title,
+    )
+    files.update(npz=npz, csv=csv_path, png=png, summary=os.path.join(outdir, "summary.json"))
+    return files
+
+
+def format_evaluate_table(summary: dict) -> str:
+    """The human-readable table of an ``evaluate`` summary."""
+    s = summary
+    r, e = s["residual_sway_deg"], s["equations"]["residual_sway_deg"]
+    lines = [
+        f"jaxdp evaluate: maneuver {s['maneuver']['name']}, method {s['method']} "
+        f"(N = {s['steps']}, tf = {s['tf']:g} s, planned on the {s['hinge']} hinge), "
+        f"{s['sim']} simulator, {s['command_kind']} 60 Hz command ({s['interpolation']}), "
+        f"servos {s['servo']['bandwidth_hz'][0]:g} Hz, payload {s['payload_mass']:g} kg",
+        f"{'':<40}{'quintic':>12} {'dp':>12} {'dp/quintic':>12}",
+    ]
+    for i, name in enumerate(("th5", "th6")):
+        lines.append(_row(f"simulator: residual sway {name} [deg]", r["quintic"][i], r["dp"][i],
+                          True, width=40))
+    for i, name in enumerate(("th5", "th6")):
+        lines.append(_row(f"equations: residual sway {name} [deg]", e["quintic"][i], e["dp"][i],
+                          True, width=40))
+    lines.append(
+        f"time: plan {s['plan_seconds']:.4f} s (jitted), simulate {s['simulate_seconds']:.2f} s "
+        "(both plans, command design included)"
+    )
+    files = [v for v in s["files"].values() if v and v != "-"]
+    if files:
+        lines.append("wrote: " + ", ".join(files))
+    return "\n".join(lines)
+
+
+def _emit(args, summary: dict, table) -> int:
+    """Write the JSON summary (file, --json) and print the table; returns EXIT_OK."""
     if args.json is not None:
         summary["files"]["json"] = args.json
     text = json.dumps(summary, indent=2)
@@ -527,10 +774,9 @@ def _cmd_plan(args) -> int:
             os.makedirs(folder, exist_ok=True)
         with open(args.json, "w") as f:
             f.write(text + "\n")
-
     if not args.quiet:
         stream = sys.stderr if args.json == "-" else sys.stdout
-        print(format_table(summary), file=stream)
+        print(table(summary), file=stream)
     if args.json == "-":
         sys.stdout.write(text + "\n")
         sys.stdout.flush()

@@ -198,3 +198,67 @@ def test_plotting_helpers(tmp_path):
     with pytest.raises(ValueError, match="shape"):
         plotting.plot_sway(t, {"a": xs[:10]})
     assert math.isclose(plotting.SWAY_LABELS[0][2], 180.0 / math.pi)
+
+
+# --------------------------------------------------------------------------- evaluate
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    pytest.importorskip("mujoco")
+    out = tmp_path_factory.mktemp("evaluate")
+    # A subprocess, as a user runs it: the JSON on stdout must parse (no MuJoCo/MJX notices).
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxdp", "evaluate", "--maneuver", "B", "--steps", "120",
+         "--out", str(out), "--json", "-"],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout), out, proc.stderr
+
+
+def test_evaluate_json_is_measured_in_the_simulator(evaluated):
+    s, out, stderr = evaluated
+    r = s["residual_sway_deg"]
+    assert s["command"] == "evaluate" and s["sim"] == "mujoco"
+    assert s["command_kind"] == "servo-aware" and s["hinge"] == "physical"
+    # The simulator's quintic swings like the equations' (within a few percent) ...
+    e = s["equations"]["residual_sway_deg"]
+    np.testing.assert_allclose(r["quintic"], e["quintic"], rtol=0.05)
+    # ... and the servo-aware command keeps the DP plan below 1 % of it in the simulator.
+    assert all(d < 0.01 * q for d, q in zip(r["dp"], r["quintic"])), r
+    assert s["ratio"] == pytest.approx([r["dp"][0] / r["quintic"][0], r["dp"][1] / r["quintic"][1]])
+    assert s["diverged"] == {"quintic": False, "dp": False}
+    assert "simulator: residual sway th5" in stderr  # the table went to stderr
+
+
+def test_evaluate_writes_the_commanded_60hz_trajectory(evaluated):
+    from jaxdp.command import read_command_csv
+
+    s, out, _ = evaluated
+    cmd = read_command_csv(s["files"]["command_csv"])
+    np.testing.assert_allclose(np.diff(cmd.t), 1 / 60, rtol=1e-9)
+    assert cmd.t[-1] >= s["tf"] + 6.0 - 1e-9
+    np.testing.assert_allclose(cmd.q[-1], jaxdp.maneuver("B").qf, atol=1e-9)  # ends at the goal
+    with np.load(s["files"]["npz"]) as z:
+        assert z["x_dp"].shape == z["x_quintic"].shape == (z["t"].shape[0], 12)
+        np.testing.assert_allclose(z["samples_q_dp"], cmd.q, atol=1e-12)
+        late = z["t"] >= s["tf"]
+        # The recorded sway (every 10 ms) is within the every-step residual.
+        assert np.degrees(np.abs(z["x_dp"][late][:, 8]).max()) <= s["residual_sway_deg"]["dp"][0] + 1e-12
+    for kind in ("csv", "png", "summary"):
+        assert os.path.getsize(s["files"][kind]) > 0, kind
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--bandwidth", "0"], "--bandwidth must be"),
+        (["--payload", "-5"], "--payload must be"),
+        (["--tf", "0"], "--tf must be"),
+    ],
+)
+def test_evaluate_bad_input_names_the_option(argv, match, capsys):
+    rc = cli.main(["evaluate", "--maneuver", "B", "--no-files"] + argv)
+    assert rc == 2
+    assert match in capsys.readouterr().err

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..command import MODES, CommandedTrajectory, command_at
-from .model import crane_addresses, joint_addresses
+from .model import crane_addresses, import_mjx, joint_addresses
 from .servo import gravity_load, rollout_states, servo_ctrl, set_servo_gains
 
 __all__ = ["SIMULATORS", "ExecutionCases", "Execution", "case_model", "servo_controls", "execute"]
@@ -159,7 +159,7 @@ def mjx_executor(model, steps: int, mode: str = "linear", record_every: int = 1)
       fn(cases: ExecutionCases of jnp arrays, sample_t (J,)) -> (x (B, R, 12),
       residual_sway (B, 2), diverged (B,)), R = steps / record_every + 1.
     """
-    from mujoco import mjx  # imported here: it prints a notice when warp is missing
+    mjx = import_mjx()  # imported here, its warp notice kept off stdout
 
     if steps % record_every:
         raise ValueError(f"steps ({steps}) must be a multiple of record_every ({record_every})")

@@ -62,6 +62,7 @@ __all__ = [
     "joint_addresses",
     "crane_addresses",
     "full_mass_matrix",
+    "import_mjx",
     "has_leveling",
     "state_to_qpos_qvel",
     "qpos_qvel_to_state",
@@ -335,6 +336,16 @@ def qpos_qvel_to_state(model, qpos, qvel):
     x[8], x[9] = th5, th5d
     x[10], x[11] = qpos[adr["th6"][0]], qvel[adr["th6"][1]]
     return x
+
+
+def import_mjx():
+    """`mujoco.mjx`, imported with its "Failed to import warp" print kept off stdout."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
 
 
 def full_mass_matrix(model, data, out=None):

@@ -42,7 +42,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .model import ACTUATED_JOINTS, crane_addresses, full_mass_matrix, joint_addresses, qpos_qvel_to_state, state_to_qpos_qvel
+from .model import (
+    ACTUATED_JOINTS,
+    crane_addresses,
+    full_mass_matrix,
+    import_mjx,
+    joint_addresses,
+    qpos_qvel_to_state,
+    state_to_qpos_qvel,
+)
 
 __all__ = ["Prescribed", "held_segments", "simulate_prescribed", "simulate_prescribed_mjx"]
 
@@ -225,7 +233,7 @@ def simulate_prescribed_mjx(
     """
     import jax
     import jax.numpy as jnp
-    from mujoco import mjx  # imported here: it prints a notice when warp is missing
+    mjx = import_mjx()  # imported here, its warp notice kept off stdout
 
     adr = joint_addresses(model)
     level = "level" in adr
