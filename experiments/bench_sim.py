@@ -164,7 +164,10 @@ class Bases:
         from jaxdp.maneuvers import initial_state
 
         rows = []
-        with jax.enable_x64(True):
+        x64 = getattr(jax, "enable_x64", None)
+        if x64 is None:  # older JAX
+            from jax.experimental import enable_x64 as x64
+        with x64(True):
             for name in "ABC":
                 m = jaxdp.maneuver(name)
                 s = resample(jaxdp.plan_quintic(m, params, 350)[0], m, 60.0, duration=duration)

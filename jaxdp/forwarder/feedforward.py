@@ -90,6 +90,7 @@ def servo_aware_samples(
     rate_hz: float = 60.0,
     duration: float | None = None,
     substeps: int = 10,
+    mode: str = "linear",
 ) -> CommandedTrajectory:
     """60 Hz command samples that make the PD servos track the plan (see the module docstring).
 
@@ -101,6 +102,10 @@ def servo_aware_samples(
       gains: the servo gains the command is computed for.
       rate_hz, duration: as `jaxdp.command.resample` (duration >= tf covers the hold).
       substeps: RK4 steps per plan step of the prescribed simulation.
+      mode: the interpolation the samples will be sent with. For "hold" each sample is the
+        corrected trajectory at the middle of its hold interval, t_j + 1 / (2 rate_hz): a
+        zero-order hold delays the command by half a period on average, which matters when
+        the grapple already swings at the start (maneuver C), not from rest.
 
     Returns:
       `CommandedTrajectory` of the corrected samples (positions and rates).
@@ -146,9 +151,22 @@ def servo_aware_samples(
     rd = (d_t - kp * r) / kv
     samples = resample(us, maneuver, rate_hz, duration=duration)
     ts = np.asarray(samples.t)
-    r_s = np.stack([np.interp(ts, t, r[:, j]) for j in range(4)], axis=1)
-    rd_s = np.stack([np.interp(ts, t, rd[:, j]) for j in range(4)], axis=1)
-    return CommandedTrajectory(ts, np.asarray(samples.q) + r_s, np.asarray(samples.qd) + rd_s)
+    at = _hold_times(ts, mode, rate_hz)
+    q_at, qd_at, _ = (np.asarray(v) for v in joint_trajectory(us, maneuver, at))
+    r_s = np.stack([np.interp(at, t, r[:, j]) for j in range(4)], axis=1)
+    rd_s = np.stack([np.interp(at, t, rd[:, j]) for j in range(4)], axis=1)
+    return CommandedTrajectory(ts, q_at + r_s, qd_at + rd_s)
+
+
+def _hold_times(ts, mode: str, rate_hz: float):
+    """Where to read a trajectory for each sample: at t_j (linear) or mid-interval (hold)."""
+    if mode not in ("linear", "hold"):
+        raise ValueError(f"mode must be 'linear' or 'hold', got {mode!r}")
+    if mode == "linear":
+        return ts
+    at = ts + 0.5 / rate_hz
+    at[-1] = ts[-1]  # the last sample is held for ever: the final position
+    return at
 
 
 def ilc_samples(
@@ -172,6 +190,9 @@ def ilc_samples(
       iterations: learning iterations (>= 0).
       start: the first command (default the plain samples).
 
+    In "hold" mode the error is read at the middle of each hold interval (see
+    `servo_aware_samples`).
+
     Returns:
       (samples, `IlcHistory`).
     """
@@ -182,6 +203,7 @@ def ilc_samples(
     q_star, qd_star, _ = (np.asarray(v) for v in joint_trajectory(us, maneuver, t))
     samples = start if start is not None else resample(us, maneuver, rate_hz, duration=duration)
     ts = np.asarray(samples.t)
+    at = _hold_times(ts, mode, rate_hz)
     sq, sqd = np.array(samples.q, float), np.array(samples.qd, float)
     errors = []
     for it in range(iterations + 1):
@@ -193,8 +215,8 @@ def ilc_samples(
         errors.append(np.abs(e_q).max(axis=0))
         if it == iterations:
             break
-        sq = sq + np.stack([np.interp(ts, t, e_q[:, j]) for j in range(4)], axis=1)
-        sqd = sqd + np.stack([np.interp(ts, t, e_qd[:, j]) for j in range(4)], axis=1)
+        sq = sq + np.stack([np.interp(at, t, e_q[:, j]) for j in range(4)], axis=1)
+        sqd = sqd + np.stack([np.interp(at, t, e_qd[:, j]) for j in range(4)], axis=1)
     return CommandedTrajectory(ts, sq, sqd), IlcHistory(np.asarray(errors))
 
 
@@ -216,7 +238,7 @@ def command_samples(
     if kind == "plain":
         s = resample(us, maneuver, rate_hz, duration=duration)
         return CommandedTrajectory(*(np.asarray(v) for v in s))
-    s = servo_aware_samples(model, us, maneuver, x0, gains, rate_hz, duration)
+    s = servo_aware_samples(model, us, maneuver, x0, gains, rate_hz, duration, mode=mode)
     if kind == "ilc":
         s, _ = ilc_samples(copy.copy(model), us, maneuver, x0, gains, mode, ilc_iterations,
                            rate_hz, duration, start=s)
