@@ -26,10 +26,14 @@ def model():
     return servo_model(P)
 
 
+def _plan(name):
+    m = jaxdp.maneuver(name)
+    return m, np.asarray(jaxdp.plan(m, P_HINGE, jaxdp.PlannerConfig(steps=350)).us)
+
+
 @pytest.fixture(scope="module")
 def plan_b():
-    m = jaxdp.maneuver("B")
-    return m, np.asarray(jaxdp.plan(m, P_HINGE, jaxdp.PlannerConfig(steps=350)).us)
+    return _plan("B")
 
 
 def run(model, m, samples, mode="linear"):
@@ -42,13 +46,18 @@ def residual(r):
     return np.abs(r.x[r.t >= TF][:, [8, 10]]).max(axis=0)
 
 
-def test_servo_aware_command_closes_the_gap_below_one_percent(model, plan_b):
-    m, us = plan_b
+@pytest.mark.parametrize("name, mode", [("B", "linear"), ("C", "hold")])
+def test_servo_aware_command_closes_the_gap_below_one_percent(model, name, mode):
+    # C with its initial sway under a zero-order hold is the hard case: a hold delays the
+    # command by half a period, which the servo-aware samples (read mid-interval) undo.
+    m, us = _plan(name)
     x0 = np.asarray(initial_state(m))
     quintic = residual(run(model, m, resample(jaxdp.plan_quintic(m, P, 350)[0], m, 60.0,
-                                              duration=TF + HOLD)))
-    plain = run(model, m, command_samples("plain", model, us, m, x0, duration=TF + HOLD))
-    aware = run(model, m, command_samples("servo-aware", model, us, m, x0, duration=TF + HOLD))
+                                              duration=TF + HOLD), mode))
+    plain = run(model, m, command_samples("plain", model, us, m, x0, mode=mode,
+                                          duration=TF + HOLD), mode)
+    aware = run(model, m, command_samples("servo-aware", model, us, m, x0, mode=mode,
+                                          duration=TF + HOLD), mode)
     assert not plain.diverged and not aware.diverged
     q_star = np.asarray(joint_trajectory(us, m, T)[0])
     # The joints follow the plan an order of magnitude closer ...
@@ -56,7 +65,7 @@ def test_servo_aware_command_closes_the_gap_below_one_percent(model, plan_b):
     err_aware = np.abs(aware.x[:, 0:8:2] - q_star).max(axis=0)
     assert np.all(err_aware < 0.2 * err_plain), (err_aware, err_plain)
     # ... and the residual sway falls from a few percent of the quintic's to below 1 %.
-    assert np.all(residual(plain) / quintic > 0.02)
+    assert np.all(residual(plain) / quintic > (0.02 if name == "B" else 0.005))
     assert np.all(residual(aware) / quintic < 0.01), residual(aware) / quintic
 
 
