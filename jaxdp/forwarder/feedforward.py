@@ -153,9 +153,14 @@ def servo_aware_samples(
     ts = np.asarray(samples.t)
     at = _hold_times(ts, mode, rate_hz)
     q_at, qd_at, _ = (np.asarray(v) for v in joint_trajectory(us, maneuver, at))
-    r_s = np.stack([np.interp(at, t, r[:, j]) for j in range(4)], axis=1)
-    rd_s = np.stack([np.interp(at, t, rd[:, j]) for j in range(4)], axis=1)
+    r_s = _interp_rows(at, t, r)
+    rd_s = _interp_rows(at, t, rd)
     return CommandedTrajectory(ts, q_at + r_s, qd_at + rd_s)
+
+
+def _interp_rows(at, t, y):
+    """Each column of y (len(t), k) linearly interpolated at the times `at`."""
+    return np.stack([np.interp(at, t, y[:, j]) for j in range(y.shape[1])], axis=1)
 
 
 def _hold_times(ts, mode: str, rate_hz: float):
@@ -215,8 +220,8 @@ def ilc_samples(
         errors.append(np.abs(e_q).max(axis=0))
         if it == iterations:
             break
-        sq = sq + np.stack([np.interp(at, t, e_q[:, j]) for j in range(4)], axis=1)
-        sqd = sqd + np.stack([np.interp(at, t, e_qd[:, j]) for j in range(4)], axis=1)
+        sq = sq + _interp_rows(at, t, e_q)
+        sqd = sqd + _interp_rows(at, t, e_qd)
     return CommandedTrajectory(ts, sq, sqd), IlcHistory(np.asarray(errors))
 
 

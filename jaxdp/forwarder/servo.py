@@ -39,10 +39,11 @@ import numpy as np
 
 from ..crane.params import CraneParams
 from .model import (
+    ACTUATED_JOINTS,
     build_mjcf,
     crane_addresses,
     full_mass_matrix,
-    qpos_qvel_to_state,
+    joint_addresses,
     state_to_qpos_qvel,
 )
 
@@ -54,6 +55,7 @@ __all__ = [
     "set_servo_gains",
     "gravity_load",
     "servo_ctrl",
+    "rollout_states",
     "simulate_servo",
 ]
 
@@ -231,8 +233,6 @@ def rollout_states(models, x0s, ctrls, nthread: int | None = None):
 
 def _states(model, qpos, qvel):
     """Vectorized `qpos_qvel_to_state` (physical variant) over leading axes."""
-    from .model import joint_addresses, ACTUATED_JOINTS
-
     adr = joint_addresses(model)
     x = np.zeros(qpos.shape[:-1] + (12,))
     for i, name in enumerate(ACTUATED_JOINTS):
