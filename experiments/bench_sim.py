@@ -34,13 +34,15 @@ payload mass (checked at run time, `gravity_linearity_rel_err`).
 compare the two, run the script twice and then `--compare f32.json f64.json` (the max
 |residual_f32 - residual_f64| over the common cases, in degrees).
 
-Usage (repository root):
+Usage (repository root; the runs of experiments/results/bench_sim.md):
 
-    PYTHONPATH=. .venv/bin/python experiments/bench_sim.py --platform cpu \\
-        --batches 1 4 --steps 200 --maneuvers 8 --json experiments/results/bench_sim_cpu.json
-    python3 experiments/bench_sim.py --platform cuda --json f32.json           # on a GPU
-    python3 experiments/bench_sim.py --platform cuda --dtype float64 --json f64.json ...
-    python3 experiments/bench_sim.py --compare f32.json f64.json
+    PYTHONPATH=. .venv/bin/python experiments/bench_sim.py --platform cpu --batches 1 4 \\
+        --steps 200 --c-batches 1 16 256 --c-steps 1000 --maneuvers 4 --c-maneuvers 4096 \\
+        --json experiments/results/bench_sim_cpu.json
+    python3 experiments/bench_sim.py --platform cuda --json bench_sim_f32.json  # on a GPU
+    python3 experiments/bench_sim.py --platform cuda --dtype float64 --batches 4096 16384 \\
+        --skip-c --json bench_sim_f64.json
+    python3 experiments/bench_sim.py --compare bench_sim_f32.json bench_sim_f64.json
 """
 
 from __future__ import annotations
@@ -66,37 +68,72 @@ DEG = 180.0 / math.pi
 
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 256, 4096, 16384],
-                    help="batch sizes (cases per call) for the steps/s rows (MJX)")
+    ap.add_argument(
+        "--batches",
+        type=int,
+        nargs="+",
+        default=[1, 16, 256, 4096, 16384],
+        help="batch sizes (cases per call) for the steps/s rows (MJX)",
+    )
     ap.add_argument("--steps", type=int, default=1000, help="physics steps per case (1 ms each)")
-    ap.add_argument("--c-batches", type=int, nargs="+", default=None,
-                    help="C MuJoCo batch sizes (default: --batches up to --c-max-batch)")
+    ap.add_argument(
+        "--c-batches",
+        type=int,
+        nargs="+",
+        default=None,
+        help="C MuJoCo batch sizes (default: --batches up to --c-max-batch)",
+    )
     ap.add_argument("--c-steps", type=int, default=None, help="C MuJoCo steps (default --steps)")
     ap.add_argument("--c-max-batch", type=int, default=4096, help="largest C MuJoCo batch")
     ap.add_argument("--maneuvers", type=int, default=4096, help="cases of the MJX evaluation")
-    ap.add_argument("--c-maneuvers", type=int, default=None,
-                    help="cases of the C MuJoCo evaluation (default --maneuvers)")
+    ap.add_argument(
+        "--c-maneuvers",
+        type=int,
+        default=None,
+        help="cases of the C MuJoCo evaluation (default --maneuvers)",
+    )
     ap.add_argument("--eval-seconds", type=float, default=10.0, help="simulated time per case")
-    ap.add_argument("--eval-chunk", type=int, default=0,
-                    help="MJX evaluation cases per call (0: all in one call)")
+    ap.add_argument(
+        "--eval-chunk",
+        type=int,
+        default=0,
+        help="MJX evaluation cases per call (0: all in one call)",
+    )
     ap.add_argument("--c-chunk", type=int, default=256, help="C MuJoCo evaluation cases per call")
     ap.add_argument("--repeats", type=int, default=3, help="timed calls per measurement (max)")
     ap.add_argument("--eval-repeats", type=int, default=1, help="timed evaluation calls (max)")
-    ap.add_argument("--max-seconds", type=float, default=10.0,
-                    help="stop repeating a measurement after this many seconds (min 1 call)")
-    ap.add_argument("--mode", default="linear", choices=["linear", "hold"],
-                    help="command interpolation between the 60 Hz samples")
+    ap.add_argument(
+        "--max-seconds",
+        type=float,
+        default=10.0,
+        help="stop repeating a measurement after this many seconds (min 1 call)",
+    )
+    ap.add_argument(
+        "--mode",
+        default="linear",
+        choices=["linear", "hold"],
+        help="command interpolation between the 60 Hz samples",
+    )
     ap.add_argument("--seed", type=int, default=0, help="random initial sway and payload mass")
     ap.add_argument("--skip-mjx", action="store_true", help="no MJX rows")
     ap.add_argument("--skip-c", action="store_true", help="no C MuJoCo rows")
     ap.add_argument("--skip-eval", action="store_true", help="no evaluation")
     ap.add_argument("--skip-c-eval", action="store_true", help="no C MuJoCo evaluation")
-    ap.add_argument("--dtype", default="float32", choices=["float32", "float64"],
-                    help="MJX dtype (float32: x64 off); C MuJoCo is always float64")
+    ap.add_argument(
+        "--dtype",
+        default="float32",
+        choices=["float32", "float64"],
+        help="MJX dtype (float32: x64 off); C MuJoCo is always float64",
+    )
     ap.add_argument("--platform", default="cpu", help="JAX platform (cpu, cuda)")
     ap.add_argument("--json", default=None, help="write the results to this file")
-    ap.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), default=None,
-                    help="only compare the evaluation residuals of two earlier runs")
+    ap.add_argument(
+        "--compare",
+        nargs=2,
+        metavar=("A.json", "B.json"),
+        default=None,
+        help="only compare the evaluation residuals of two earlier runs",
+    )
     return ap.parse_args(argv)
 
 
@@ -241,7 +278,8 @@ class CControls:
             q, kp, kv = bases.q[i], bases.kp[i], bases.kv[i]
             tau = {m: gravity_load(case_model(model, m, p.b5, p.b6, kp, kv), q)
                    for m in (self.M0, self.M1, 1000.0)}  # fmt: skip
-            lin = tau[self.M0] + (1000.0 - self.M0) / (self.M1 - self.M0) * (tau[self.M1] - tau[self.M0])
+            frac = (1000.0 - self.M0) / (self.M1 - self.M0)
+            lin = tau[self.M0] + frac * (tau[self.M1] - tau[self.M0])
             errs.append(np.abs(lin - tau[1000.0]).max() / np.abs(tau[1000.0]).max())
             cq, cqd = _command_np(t, ts, q, bases.qd[i], mode)
             zero = np.zeros_like(q)
@@ -360,7 +398,8 @@ def main(argv=None):
     bases = Bases(jax, model, max(dur, 3.5), params)
     sample_t_j = jnp.asarray(bases.sample_t, dtype)
     rows = {}
-    for b in sorted(set(([] if args.skip_mjx else args.batches) + ([] if args.skip_c else c_batches))):
+    sizes = ([] if args.skip_mjx else args.batches) + ([] if args.skip_c else c_batches)
+    for b in sorted(set(sizes)):
         row = rows.setdefault(b, {"batch": b})
         idx, cases = make_cases(bases, b, args.seed)
         if not args.skip_mjx and b in args.batches:
@@ -391,7 +430,8 @@ def main(argv=None):
             st = out[0]
             expected = (np.arange(1, c_steps + 1) * dt)[None]
             bad = np.any(np.abs(st[:, :, 0] - expected) > 0.5 * dt, axis=1) | ~np.all(
-                np.isfinite(st), axis=(1, 2))
+                np.isfinite(st), axis=(1, 2)
+            )
             row.update({
                 "c_steps": c_steps, "c_setup_s": setup, "c_s": med, "c_times_s": ts,
                 "c_steps_per_s": b * c_steps / med, "c_nthread": nthread,
@@ -511,7 +551,8 @@ def main(argv=None):
 def header(info, args):
     return (f"MJX {args.dtype} on {info['device']} ({info['gpu'] or info['cpu']}); "
             f"C MuJoCo float64 on {info['cpu']} ({info['cpu_count']} cores); "
-            f"jax {info['jax']}, mujoco {info['mujoco']}, mujoco-mjx {info['mujoco_mjx']}")  # fmt: skip
+            f"jax {info['jax']}, mujoco {info['mujoco']}, "
+            f"mujoco-mjx {info['mujoco_mjx']}")  # fmt: skip
 
 
 def _f(v, fmt):
@@ -521,7 +562,8 @@ def _f(v, fmt):
 def table(results):
     """Markdown tables of the results."""
     out = ["| batch | MJX steps | MJX compile s | MJX s | MJX steps/s | C steps | C s | "
-           "C steps/s (threads) | MJX / C |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+           "C steps/s (threads) | MJX / C |",
+           "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for r in results["rows"]:
         ratio = (r["mjx_steps_per_s"] / r["c_steps_per_s"]
                  if "mjx_steps_per_s" in r and "c_steps_per_s" in r else None)  # fmt: skip
@@ -532,7 +574,8 @@ def table(results):
             f"| {r['batch']} | {r.get('mjx_steps', '-')} | {_f(comp, '.1f')} | "
             f"{_f(r.get('mjx_s'), '.3g')} | {_f(r.get('mjx_steps_per_s'), '.3g')} | "
             f"{r.get('c_steps', '-')} | {_f(r.get('c_s'), '.3g')} | "
-            f"{_f(r.get('c_steps_per_s'), '.3g')} ({r.get('c_nthread', '-')}) | {_f(ratio, '.2g')} |"
+            f"{_f(r.get('c_steps_per_s'), '.3g')} ({r.get('c_nthread', '-')}) | "
+            f"{_f(ratio, '.2g')} |"
         )
     ev = results.get("eval")
     if ev:
@@ -577,10 +620,13 @@ def compare(a_path, b_path, out=None):
         "max_rel_diff": float((d / np.maximum(np.abs(r[1][:k]), 1e-12)).max()),
         "residual_max_deg_b": r[1][:k].max(axis=0).tolist(),
     }  # fmt: skip
-    print(f"| runs | cases | max abs diff deg (th5 / th6) | median abs diff deg | max rel diff |")
+    print("| runs | cases | max abs diff deg (th5 / th6) | median abs diff deg | max rel diff |")
     print("|---|---:|---:|---:|---:|")
-    print(f"| MJX {res['a_dtype']} vs {res['b_dtype']} | {k} | {d.max(axis=0)[0]:.2e} / "
-          f"{d.max(axis=0)[1]:.2e} | {res['median_abs_diff_deg']:.2e} | {res['max_rel_diff']:.1e} |")
+    print(
+        f"| MJX {res['a_dtype']} vs {res['b_dtype']} | {k} | {d.max(axis=0)[0]:.2e} / "
+        f"{d.max(axis=0)[1]:.2e} | {res['median_abs_diff_deg']:.2e} | "
+        f"{res['max_rel_diff']:.1e} |"
+    )
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         with open(out, "w") as f:

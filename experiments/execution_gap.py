@@ -78,7 +78,7 @@ def main():
                                  ratio=(res / base[mode]).tolist(), command_seconds=cost,
                                  quintic_deg=(base[mode] * C.DEG).tolist()))
                 log(name, mode, label, np.round(res / base[mode], 5), f"{cost:.2f} s")
-    C.write_json("execution_gap", dict(rows=rows, machine=C.machine()))
+    C.write_json("execution_gap.json", dict(rows=rows, machine=C.machine()))
     lines = ["| maneuver | interpolation | approach | residual th5 / th6 [deg] | ratio th5 / th6 "
              "| command cost [s] |", "|---|---|---|---|---|---|"]
     for r in rows:

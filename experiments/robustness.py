@@ -21,6 +21,7 @@ Outputs: results/robustness.{json,md}, figures/robustness.png.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import _common as C
@@ -40,7 +41,17 @@ def main():
     ap.add_argument("--masses", type=float, nargs="+",
                     default=[495.0, 700.0, 900.0, 1100.0, 1300.0, 1500.0])
     ap.add_argument("--bandwidths", type=float, nargs="+", default=[2.0, 3.0, 4.0, 6.0, 8.0])
+    ap.add_argument("--save-cases", metavar="NPZ", help="also write the batch (cases, samples)")
+    ap.add_argument("--load-cases", metavar="NPZ",
+                    help="execute a batch written by --save-cases (no planning: e.g. on a GPU "
+                    "host, the plans and commands made on a CPU)")
     args = ap.parse_args()
+    if args.load_cases:
+        z = np.load(args.load_cases, allow_pickle=False)
+        cases = ExecutionCases(*(z[f] for f in ExecutionCases._fields))
+        meta = json.loads(str(z["meta"]))
+        _run(cases, z["sample_t"], meta, args)
+        return
     P = jaxdp.CraneParams()
     P_hinge = P._replace(hinge_coupling=1.0)
     model = servo_model(P)
@@ -77,9 +88,18 @@ def main():
     n = len(rows)
     cases = ExecutionCases(x0, q, qd, kp, kv, mass, np.full(n, P.b5), np.full(n, P.b6),
                            np.full(n, TF))
+    if args.save_cases:
+        np.savez(args.save_cases, sample_t=np.asarray(s.t), meta=json.dumps(meta),
+                 **cases._asdict())
+    _run(cases, np.asarray(s.t), meta, args)
+
+
+def _run(cases, sample_t, meta, args):
+    n = cases.x0.shape[0]
+    model = servo_model()
     log(f"executing {n} cases in one batch ({args.sim})")
     t0 = time.perf_counter()
-    run = execute(model, cases, np.asarray(s.t), TF + HOLD, sim=args.sim, record_every=100)
+    run = execute(model, cases, sample_t, TF + HOLD, sim=args.sim, record_every=100)
     seconds = time.perf_counter() - t0
     log(f"done in {seconds:.1f} s; diverged: {int(run.diverged.sum())}")
     for r, res, bad in zip(meta, run.residual_sway, run.diverged):
@@ -93,8 +113,9 @@ def main():
             b[k] == r[k] for k in ("maneuver", "payload_mass", "bandwidth_hz")))
         out.append(dict(r, quintic_deg=base["residual_deg"],
                         ratio=[d / q for d, q in zip(r["residual_deg"], base["residual_deg"])]))
-    C.write_json("robustness", dict(cases=n, sim=args.sim, seconds=seconds, rows=out,
-                                    machine=C.machine()))
+    name = "robustness" if args.sim == "mujoco" else f"robustness_{args.sim}"
+    C.write_json(f"{name}.json", dict(cases=n, sim=args.sim, seconds=seconds, rows=out,
+                            machine=C.machine()))
     lines = ["| maneuver | plan | payload m [kg] | servo bandwidth [Hz] | DP residual th5 / th6 "
              "[deg] | ratio to quintic th5 / th6 |", "|---|---|---|---|---|---|"]
     for r in out:
@@ -102,11 +123,11 @@ def main():
         lines.append(f"| {r['maneuver']} | {plan} | {r['payload_mass']:g} | {r['bandwidth_hz']:g} | "
                      f"{r['residual_deg'][0]:.3g} / {r['residual_deg'][1]:.3g} | "
                      f"{r['ratio'][0]:.2%} / {r['ratio'][1]:.2%} |")
-    (C.RESULTS / "robustness.md").write_text("\n".join(lines) + "\n")
-    _plot(out, args)
+    (C.RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")
+    _plot(out, args, name)
 
 
-def _plot(out, args):
+def _plot(out, args, stem):
     import matplotlib.figure
 
     fig = matplotlib.figure.Figure(figsize=(10.0, 3.8), layout="constrained")
@@ -136,7 +157,7 @@ def _plot(out, args):
         ax.axhline(1.0, color="k", lw=0.8, ls=":")
         ax.grid(alpha=0.3, which="both")
     ax_m.legend(fontsize="small", ncol=3)
-    C.savefig(fig, C.FIGURES / "robustness.png")
+    C.savefig(fig, C.FIGURES / f"{stem}.png")
 
 
 if __name__ == "__main__":

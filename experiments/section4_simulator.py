@@ -73,7 +73,7 @@ def main():
                     diverged=bool(run.diverged[i]),
                     paper_ratio_bound=list(PAPER[name]["ratio"]),
                 ))  # fmt: skip
-    C.write_json("section4_simulator", dict(steps=args.steps, rows=rows, machine=C.machine()))
+    C.write_json("section4_simulator.json", dict(steps=args.steps, rows=rows, machine=C.machine()))
     lines = [
         "| maneuver | plan | command | residual th5 / th6 [deg] | ratio th5 / th6 | paper's DP ratio |",
         "|---|---|---|---|---|---|",
