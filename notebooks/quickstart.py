@@ -94,3 +94,22 @@ fig
 cfg = jaxdp.PlannerConfig(steps=100, method="lnt")
 sway_at_tf = lambda tf: jax.numpy.sum(jaxdp.plan(m._replace(tf=tf), params, cfg).xs[-1, 8:] ** 2)
 print("d(terminal sway^2)/d(tf) at 3.5 s:", float(jax.grad(sway_at_tf)(3.5)))
+
+# %% [markdown]
+# ## In the simulator: MuJoCo with 60 Hz servo commands
+# The plan and the quintic are sent as 60 Hz joint-position samples to PD servos on the
+# MuJoCo forwarder model (physical hinge, 1 ms physics). Planned on the simulator's hinge
+# (`hinge_coupling=1`) and commanded "servo-aware", the DP plan keeps below 1 % of the
+# quintic's residual sway there too (`jaxdp evaluate` does the same from the shell).
+
+# %%
+from jaxdp.forwarder import simulate_plans
+
+hinge = params._replace(hinge_coupling=1.0)
+dp_hinge = jaxdp.plan(m, hinge, jaxdp.PlannerConfig(steps=N)).us
+sim = simulate_plans({"quintic": quintic_us, "DP": dp_hinge}, m, params, command="servo-aware")
+sim_res = np.degrees(sim.residual_sway)
+print("simulator residual sway th5/th6 [deg]: quintic", sim_res[0], "DP", sim_res[1])
+assert not sim.diverged.any() and np.all(sim_res[1] < 0.01 * sim_res[0])
+plot_plan(sim.t, dict(zip(sim.labels, sim.x)), tf=float(m.tf),
+          title="Maneuver B in MuJoCo (servo-aware 60 Hz command)")

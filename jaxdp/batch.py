@@ -1,0 +1,267 @@
+"""Batch planning: many maneuvers at once, in chunks, over all local devices.
+
+`plan_batch(scenarios, config)` plans every case of a `jaxdp.scenarios.Scenarios` with the
+single-maneuver planner (`jaxdp.plan`) under `jax.vmap`, judges each plan and its quintic on
+the nonlinear model (`jaxdp.metrics.evaluate`, evaluation step <= 1 ms for the longest tf),
+and returns one `BatchResult` of per-case arrays. The batch is cut into chunks of
+`chunk_size` cases (one compilation: the last chunk is padded by repeating its first case,
+the padding dropped), each chunk spread over `devices` along its batch axis with
+`jax.sharding` (a 1-D mesh "batch"; with one device this is plain vmap), and a progress bar
+(tqdm, stderr) counts the chunks. `on_chunk(start, stop, chunk_result)` is called after each
+chunk (the sweep command writes it to disk there).
+
+Failures never poison the batch: cases are independent under vmap, and each carries a
+`status` (`STATUS`): 0 ok; 1 the plan is not finite; 2 the iterated method did not converge
+within its passes; 3 the simulation of the plan or the quintic is not finite. `ok` is
+status == 0; the values of a failed case are kept as they came (NaN included) for inspection,
+and summaries (`summarize`) count failures and use only ok cases.
+
+Multi-host runs: call `jax.distributed.initialize()` on every host first, then pass
+`devices=jax.devices()` (all hosts' devices): each chunk is then one global array over all
+of them; every host runs the same program and must get the same scenarios (same seed). See
+the README's "Sweeps" section.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .crane.params import CraneParams
+from .maneuvers import Maneuver, validate_maneuver
+from .metrics import default_substeps, evaluate
+from .planner import PlannerConfig, plan, plan_quintic
+from .scenarios import Scenarios
+
+__all__ = ["BatchResult", "STATUS", "plan_batch", "summarize", "batch_mesh"]
+
+#: Meaning of `BatchResult.status`.
+STATUS = {0: "ok", 1: "plan not finite", 2: "not converged", 3: "simulation not finite"}
+
+
+class BatchResult(NamedTuple):
+    """Per-case results of `plan_batch` (NumPy arrays, leading axis B).
+
+    Attributes:
+      residual_sway: DP plan's max |th5|, |th6| over [tf, tf + 6 s] (B, 2) [rad].
+      quintic_residual_sway: the quintic's (B, 2) [rad].
+      ratio: residual_sway / quintic_residual_sway (B, 2).
+      terminal_error: |x_N - x_f| of the plan's own rollout (B,).
+      terminal_joint_error: max |q(tf) - qf| in the evaluation (B,) [rad or m].
+      peak_velocity: max |joint rate| per joint (B, 4).
+      iterations: DP passes taken (B,); converged: (B,) bool.
+      status: (B,) int, see `STATUS`; ok: status == 0.
+      us: the plans' held accelerations (B, N, 4), or None unless keep_plans.
+    """
+
+    residual_sway: np.ndarray
+    quintic_residual_sway: np.ndarray
+    ratio: np.ndarray
+    terminal_error: np.ndarray
+    terminal_joint_error: np.ndarray
+    peak_velocity: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    status: np.ndarray
+    ok: np.ndarray
+    us: np.ndarray | None = None
+
+
+def _case(m: Maneuver, mass, params: CraneParams, config: PlannerConfig, substeps: int,
+          keep_plans: bool):
+    p = params._replace(m=mass)
+    dp = plan(m, p, config)
+    q_us, _ = plan_quintic(m, p, config.steps, config.substeps)
+    md, _ = evaluate(dp.us, m, p, substeps=substeps)
+    mq, _ = evaluate(q_us, m, p, substeps=substeps)
+    status = jnp.where(
+        ~dp.finite, 1, jnp.where(~dp.converged, 2, jnp.where(~(md.finite & mq.finite), 3, 0))
+    )
+    out = dict(
+        residual_sway=md.residual_sway,
+        quintic_residual_sway=mq.residual_sway,
+        ratio=md.residual_sway / mq.residual_sway,
+        terminal_error=dp.terminal_error[-1],
+        terminal_joint_error=jnp.max(md.terminal_joint_error),
+        peak_velocity=md.peak_velocity,
+        iterations=dp.iterations,
+        converged=dp.converged,
+        status=status.astype(jnp.int32),
+    )
+    if keep_plans:
+        out["us"] = dp.us
+    return out
+
+
+@functools.partial(jax.jit, static_argnames=("config", "substeps", "keep_plans"))
+def _plan_chunk(m, mass, params, config, substeps, keep_plans):
+    return jax.vmap(lambda mi, wi: _case(mi, wi, params, config, substeps, keep_plans))(m, mass)
+
+
+def batch_mesh(devices=None):
+    """A 1-D mesh named "batch" over `devices` (default all local devices)."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    return jax.sharding.Mesh(np.array(devices), ("batch",))
+
+
+def _check(scenarios: Scenarios, params: CraneParams):
+    if not isinstance(scenarios, Scenarios):
+        raise ValueError(f"scenarios must be a jaxdp.scenarios.Scenarios, got {type(scenarios)}")
+    b = scenarios.size
+    m = scenarios.maneuver
+    for name, v, shape in (("q0", m.q0, (b, 4)), ("qf", m.qf, (b, 4)), ("tf", m.tf, (b,)),
+                           ("sway0", m.sway0, (b, 4)),
+                           ("payload_mass", scenarios.payload_mass, (b,))):
+        if np.shape(v) != shape:
+            raise ValueError(f"scenarios {name} must have shape {shape}, got {np.shape(v)}")
+    validate_maneuver(m, params)
+    mass = np.asarray(scenarios.payload_mass, float)
+    if not (np.all(np.isfinite(mass)) and np.all(mass > 0)):
+        raise ValueError(f"scenarios payload_mass must be finite and > 0 kg, got min {mass.min()}")
+    sway = np.asarray(m.sway0, float)[:, [0, 2]]
+    if np.any(np.abs(sway) >= math.pi / 2):
+        raise ValueError("scenarios sway0 angles (th5, th6) must lie within (-90, 90) deg")
+
+
+def plan_batch(
+    scenarios: Scenarios,
+    config: PlannerConfig = PlannerConfig(),
+    params: CraneParams = CraneParams(),
+    *,
+    chunk_size: int = 1024,
+    devices=None,
+    keep_plans: bool = False,
+    progress: bool = True,
+    on_chunk: Callable | None = None,
+    start_chunk: int = 0,
+) -> BatchResult:
+    """Plan and judge every case of `scenarios` (see the module docstring).
+
+    Args:
+      scenarios: the batch (`random_scenarios`, `grid_scenarios`).
+      config: planner settings (static); params: the crane (its m is replaced per case).
+      chunk_size: cases per compiled call (rounded up to a multiple of the device count).
+      devices: devices to spread each chunk over (default all local devices).
+      keep_plans: also return the plans' accelerations (B, N, 4) (memory: 16 N bytes a case
+        in float32).
+      progress: show a progress bar over chunks (stderr).
+      on_chunk: called as on_chunk(start, stop, BatchResult of that chunk) after each chunk.
+      start_chunk: skip the chunks before this one (resuming); their rows are NaN / status -1.
+
+    Returns:
+      `BatchResult` (NumPy arrays).
+    """
+    config = PlannerConfig(*config).validate()
+    _check(scenarios, params)
+    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
+    mesh = batch_mesh(devices)
+    n_dev = mesh.devices.size
+    chunk = -(-int(chunk_size) // n_dev) * n_dev
+    b = scenarios.size
+    n_chunks = -(-b // chunk)
+    substeps = default_substeps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps)
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+    params_dev = jax.device_put(params, replicated)
+    parts = []
+    bar = _progress(n_chunks - start_chunk, progress, chunk)
+    for c in range(start_chunk, n_chunks):
+        lo, hi = c * chunk, min((c + 1) * chunk, b)
+        index = np.concatenate([np.arange(lo, hi), np.full(chunk - (hi - lo), lo)])
+        sc = scenarios.take(index)
+        m_dev, w_dev = jax.device_put((sc.maneuver, sc.payload_mass), sharding)
+        out = _plan_chunk(m_dev, w_dev, params_dev, config, substeps, keep_plans)
+        out = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
+        res = _result(out)
+        parts.append(res)
+        if on_chunk is not None:
+            on_chunk(lo, hi, res)
+        bar.update(1)
+    bar.close()
+    if start_chunk:
+        skipped = _empty(start_chunk * chunk, parts[0] if parts else None, keep_plans, config)
+        parts.insert(0, skipped)
+    return concat_results(parts)
+
+
+def _result(out: dict) -> BatchResult:
+    status = out["status"]
+    return BatchResult(
+        residual_sway=out["residual_sway"],
+        quintic_residual_sway=out["quintic_residual_sway"],
+        ratio=out["ratio"],
+        terminal_error=out["terminal_error"],
+        terminal_joint_error=out["terminal_joint_error"],
+        peak_velocity=out["peak_velocity"],
+        iterations=out["iterations"],
+        converged=out["converged"],
+        status=status,
+        ok=status == 0,
+        us=out.get("us"),
+    )
+
+
+def _empty(n, like, keep_plans, config):
+    f = np.full
+    return BatchResult(f((n, 2), np.nan), f((n, 2), np.nan), f((n, 2), np.nan), f(n, np.nan),
+                       f(n, np.nan), f((n, 4), np.nan), f(n, -1), f(n, False), f(n, -1),
+                       f(n, False), f((n, config.steps, 4), np.nan) if keep_plans else None)
+
+
+def concat_results(parts) -> BatchResult:
+    """One `BatchResult` from chunk results, in order."""
+    fields = {}
+    for name in BatchResult._fields:
+        vals = [getattr(p, name) for p in parts]
+        fields[name] = None if any(v is None for v in vals) else np.concatenate(vals)
+    return BatchResult(**fields)
+
+
+def summarize(result: BatchResult) -> dict:
+    """Failures and the distribution of residual-sway ratios over the ok cases (JSON-able)."""
+    ok = np.asarray(result.ok, bool)
+    status = np.asarray(result.status)
+    worst = np.max(result.ratio[ok], axis=1) if ok.any() else np.zeros(0)
+
+    def q(p, v):
+        return float(np.percentile(v, p)) if v.size else None
+
+    counts = {STATUS[k]: int(np.sum(status == k)) for k in STATUS if k}
+    return {
+        "n": int(ok.size),
+        "ok": int(ok.sum()),
+        "failures": int((~ok).sum()),
+        "failure_reasons": counts,
+        "ratio_median": q(50, worst),
+        "ratio_p95": q(95, worst),
+        "ratio_max": float(worst.max()) if worst.size else None,
+        "ratio_median_th5_th6": [q(50, result.ratio[ok, j]) for j in range(2)],
+        "ratio_p95_th5_th6": [q(95, result.ratio[ok, j]) for j in range(2)],
+        "residual_deg_median": q(50, np.degrees(np.max(result.residual_sway[ok], axis=1))
+                                 if ok.any() else np.zeros(0)),
+        "iterations_mean": float(np.mean(result.iterations[ok])) if ok.any() else None,
+    }
+
+
+class _NoBar:
+    def update(self, n):
+        pass
+
+    def close(self):
+        pass
+
+
+def _progress(total, enabled, chunk):
+    if not enabled or total <= 0:
+        return _NoBar()
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="chunk", desc=f"planning ({chunk} cases a chunk)",
+                file=sys.stderr, dynamic_ncols=True)

@@ -1,0 +1,159 @@
+"""Batch planning (`jaxdp.batch`) and scenario generation (`jaxdp.scenarios`)."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdp
+from jaxdp.batch import STATUS, plan_batch, summarize
+from jaxdp.crane.kinematics import boom_tip_position
+from jaxdp.scenarios import Scenarios, Workspace, grid_scenarios, random_scenarios
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CFG = jaxdp.PlannerConfig(steps=30, method="lnt")
+P = jaxdp.CraneParams()
+
+
+def test_random_scenarios_are_seeded_and_prefix_stable():
+    a, b = random_scenarios(10, seed=3), random_scenarios(300, seed=3)
+    for x, y in zip(a.maneuver, b.maneuver):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y)[:10])
+    assert not np.allclose(np.asarray(random_scenarios(10, seed=4).maneuver.q0), a.maneuver.q0)
+
+
+def test_random_scenarios_respect_ranges_and_workspace():
+    s = random_scenarios(600, seed=0, sway_deg=30.0, sway_rate_deg_s=30.0)
+    m = s.maneuver
+    lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
+    ws = Workspace()
+    for q in (np.asarray(m.q0), np.asarray(m.qf)):
+        assert np.all(q >= lo) and np.all(q <= hi)
+        tip = np.asarray(jnp.stack([boom_tip_position(qi, P) for qi in jnp.asarray(q[:50])]))
+        reach, height = np.hypot(tip[:, 0], tip[:, 1]), tip[:, 2]  # eqs. 1-3, independently
+        assert np.all((reach >= ws.reach[0]) & (reach <= ws.reach[1]))
+        assert np.all((height >= ws.height[0]) & (height <= ws.height[1]))
+    move = np.abs(np.asarray(m.qf) - np.asarray(m.q0))
+    assert np.all(move <= np.radians([90, 40, 60, 0]) + np.array([0, 0, 0, 1.5]) + 1e-12)
+    sway = np.degrees(np.asarray(m.sway0))
+    assert np.all(np.abs(sway) <= 30.0 + 1e-9) and np.abs(sway).max() > 25.0
+    assert np.all((np.asarray(m.tf) >= 3.0) & (np.asarray(m.tf) <= 6.0))
+    mass = np.asarray(s.payload_mass)
+    assert np.all((mass >= 495.0) & (mass <= 1500.0))
+
+
+def test_grid_is_the_full_product():
+    sways = [(0, 0, 0, 0), (0.1, 0, -0.1, 0)]
+    g = grid_scenarios("AB", sways, tfs=(3.0, 4.0, 5.0), payloads=(495.0, 900.0))
+    assert g.size == 2 * 2 * 3 * 2
+    # Last axis fastest: payload, then tf, then sway, then maneuver.
+    np.testing.assert_allclose(np.asarray(g.payload_mass[:2]), [495.0, 900.0])
+    np.testing.assert_allclose(np.asarray(g.maneuver.tf[:6:2]), [3.0, 4.0, 5.0])
+    np.testing.assert_allclose(np.asarray(g.maneuver.sway0[6]), sways[1])
+    np.testing.assert_allclose(np.asarray(g.maneuver.q0[12]), jaxdp.maneuver("B").q0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n=0), "n must be an int >= 1"),
+        (dict(n=4, tf_range=(0.0, 3.0)), "tf_range must be"),
+        (dict(n=4, payload_kg=(600.0, 500.0)), "payload_kg must be"),
+        (dict(n=4, sway_deg=95.0), "sway_deg must be < 90"),
+        (dict(n=4, max_move=(1, 2, 3)), "max_move must be 4 numbers"),
+    ],
+)
+def test_random_scenarios_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        random_scenarios(**kwargs)
+
+
+@pytest.fixture(scope="module")
+def cases():
+    return random_scenarios(6, seed=11)
+
+
+@pytest.fixture(scope="module")
+def batch(cases):
+    return plan_batch(cases, CFG, chunk_size=6, keep_plans=True, progress=False)
+
+
+def test_batch_equals_a_loop_of_single_plans(cases, batch):
+    for i in range(cases.size):
+        sc = cases.take(i)
+        single = jaxdp.plan(sc.maneuver, P._replace(m=sc.payload_mass), CFG)
+        np.testing.assert_allclose(batch.us[i], np.asarray(single.us), rtol=1e-9, atol=1e-9)
+    assert batch.ok.all()
+    # LNT removes most of the quintic's residual sway on these random maneuvers.
+    assert np.median(batch.ratio.max(axis=1)) < 0.5
+
+
+def test_chunked_equals_unchunked_and_progress_callback(cases, batch):
+    seen = []
+    chunked = plan_batch(cases, CFG, chunk_size=4, keep_plans=True, progress=False,
+                         on_chunk=lambda lo, hi, r: seen.append((lo, hi, r.status.shape[0])))
+    assert seen == [(0, 4, 4), (4, 6, 2)]  # the padded last chunk is cut back to its cases
+    for name in ("us", "residual_sway", "quintic_residual_sway", "ratio", "status"):
+        np.testing.assert_allclose(getattr(chunked, name), getattr(batch, name), rtol=1e-12,
+                                   atol=1e-14)
+
+
+def test_a_failing_case_is_flagged_and_does_not_poison_the_batch(cases, batch):
+    tf = np.asarray(cases.maneuver.tf).copy()
+    tf[1] = 0.02  # an impossible maneuver: the simulation blows up
+    bad = Scenarios(cases.maneuver._replace(tf=jnp.asarray(tf)), cases.payload_mass)
+    r = plan_batch(bad, CFG, chunk_size=6, progress=False)
+    assert r.status[1] != 0 and not r.ok[1]
+    assert STATUS[int(r.status[1])] in ("plan not finite", "simulation not finite")
+    keep = np.arange(6) != 1
+    # The others are unchanged (to round-off: the evaluation's substeps follow the longest tf).
+    np.testing.assert_allclose(r.residual_sway[keep], batch.residual_sway[keep], rtol=1e-6)
+    s = summarize(r)
+    assert s["n"] == 6 and s["failures"] == 1 and s["ok"] == 5
+    assert np.isfinite(s["ratio_median"]) and np.isfinite(s["ratio_p95"])
+
+
+def test_bad_scenarios_name_the_parameter(cases):
+    mass = np.asarray(cases.payload_mass).copy()
+    mass[0] = -1.0
+    with pytest.raises(ValueError, match="payload_mass must be finite and > 0"):
+        plan_batch(Scenarios(cases.maneuver, jnp.asarray(mass)), CFG, progress=False)
+    q0 = np.asarray(cases.maneuver.q0).copy()
+    q0[2, 1] = 3.0  # lift beyond its range
+    with pytest.raises(ValueError, match=r"q0\[th2\]"):
+        plan_batch(Scenarios(cases.maneuver._replace(q0=jnp.asarray(q0)), cases.payload_mass),
+                   CFG, progress=False)
+    with pytest.raises(ValueError, match="chunk_size must be"):
+        plan_batch(cases, CFG, chunk_size=0, progress=False)
+
+
+def test_sharded_over_four_host_devices_equals_one_device():
+    code = textwrap.dedent("""
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import numpy as np, jaxdp
+        from jaxdp.batch import plan_batch
+        from jaxdp.scenarios import random_scenarios
+        assert len(jax.devices()) == 4, jax.devices()
+        s = random_scenarios(10, seed=5)
+        cfg = jaxdp.PlannerConfig(steps=30, method="lnt")
+        a = plan_batch(s, cfg, chunk_size=8, keep_plans=True, progress=False)
+        b = plan_batch(s, cfg, chunk_size=8, keep_plans=True, progress=False,
+                       devices=jax.devices()[:1])
+        # Equal to round-off as amplified by the DP's terminal penalty (p = 1e6): XLA splits
+        # the work differently over 4 devices.
+        np.testing.assert_allclose(a.us, b.us, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(a.residual_sway, b.residual_sway, rtol=1e-6, atol=1e-12)
+        np.testing.assert_array_equal(a.status, b.status)
+        print("sharded ok", a.us.shape)
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
+               JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "sharded ok (10, 30, 4)" in proc.stdout
