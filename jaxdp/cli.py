@@ -42,6 +42,23 @@ class PlanFailed(RuntimeError):
 
 # --------------------------------------------------------------------------- parsing
 
+_SWEEP_EPILOG = """\
+output, in --out DIR (rerun the same command on it to resume an interrupted sweep):
+  meta.json        the settings (a rerun with other settings is refused)
+  chunks/          chunk_NNNNNN.npz, each written whole when its chunk is done
+  results.npz      scenarios (q0, qf, tf, sway0, payload_mass) and per-case results
+                   (residual_sway, quintic_residual_sway, ratio, status, ...)
+  summary.json     the summary (also --json FILE)
+  histograms.png   distribution of the residual-sway ratios
+
+JSON keys: n, failures, failure_reasons, ratio_median, ratio_p95, ratio_max
+  (the worse of th5, th6 of DP / quintic residual sway, ok cases), plans_per_second
+  (after the first chunk), plans_per_second_with_compile, settings, device; with
+  --evaluate also sim_ratio_median, sim_ratio_p95, sim_diverged.
+
+example: jaxdp sweep --n 2000 --seed 1 --json -
+"""
+
 _EVALUATE_EPILOG = """\
 The DP plan and the quintic get the same kind of command (--command), so the
 ratio compares plans. Residual sway = max |th5|, |th6| in the simulator over
@@ -208,6 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_arguments(p, "plan")
     p.set_defaults(func=_cmd_plan)
 
+    from .forwarder.batch import SIMULATORS
+    from .planner import METHODS, PlannerConfig
+
+    defaults = PlannerConfig()
     e = sub.add_parser(
         "evaluate",
         help="plan one maneuver and execute it and the quintic in the MuJoCo simulator",
@@ -219,7 +240,6 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_plan_arguments(e, "evaluate")
-    from .forwarder.batch import SIMULATORS
     from .forwarder.feedforward import COMMANDS
 
     e.add_argument(
@@ -265,6 +285,47 @@ def build_parser() -> argparse.ArgumentParser:
         "495); the plan keeps assuming 495",
     )
     e.set_defaults(func=_cmd_evaluate)
+
+    w = sub.add_parser(
+        "sweep",
+        help="plan a batch of seeded random maneuvers (optionally simulate them), resumable",
+        description="Plan N seeded random maneuvers (jaxdp.scenarios: start and goal in the "
+        "joint ranges and the boom-tip workspace, random tf, initial sway and payload) in "
+        "chunks over all local devices, write each chunk as it is done (an interrupted sweep "
+        "resumes), and summarize the residual-sway ratios, failures and throughput.",
+        epilog=_SWEEP_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    w.add_argument("--n", type=int, required=True, help="number of maneuvers, >= 1")
+    w.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    w.add_argument("--method", default=defaults.method, choices=METHODS,
+                   help="planner method (default %(default)s)")
+    w.add_argument("--steps", type=int, default=defaults.steps, help="DP steps N (default 350)")
+    w.add_argument("--dtype", default="float64", choices=("float64", "float32"),
+                   help="array precision (default float64)")
+    w.add_argument("--chunk-size", type=int, default=1024,
+                   help="cases per compiled call (default 1024; rounded up to a multiple of "
+                   "the device count)")
+    w.add_argument("--tf-range", type=float, nargs=2, default=(3.0, 6.0), metavar=("LO", "HI"),
+                   help="maneuver time range [s] (default 3 6)")
+    w.add_argument("--sway-deg", type=float, default=20.0,
+                   help="initial sway angles uniform in +-this [deg] (default 20)")
+    w.add_argument("--sway-rate", type=float, default=25.0,
+                   help="initial sway rates uniform in +-this [deg/s] (default 25)")
+    w.add_argument("--payload", type=float, nargs=2, default=(495.0, 1500.0), metavar=("LO", "HI"),
+                   help="payload mass range [kg] (default 495 1500)")
+    w.add_argument("--hinge", default="paper", choices=("paper", "physical"),
+                   help="damping model planned on (default paper, eq. 10)")
+    w.add_argument("--evaluate", default=None, choices=SIMULATORS,
+                   help="also execute each plan and its quintic in the simulator (plain 60 Hz "
+                   "command): mjx (GPU) or mujoco (C, CPU)")
+    w.add_argument("--out", metavar="DIR", default=None,
+                   help="folder (default out/sweep_<N>_seed<SEED>); rerun on it to resume")
+    w.add_argument("--json", metavar="FILE", default=None,
+                   help="also write the summary JSON to FILE ('-' = stdout)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument("--quiet", action="store_true", help="print no summary table")
+    w.set_defaults(func=_cmd_sweep)
     return parser
 
 
@@ -781,6 +842,81 @@ def _emit(args, summary: dict, table) -> int:
         sys.stdout.write(text + "\n")
         sys.stdout.flush()
     return EXIT_OK
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import SweepMismatch, SweepSettings, run_sweep
+
+    try:
+        if args.n < 1:
+            raise ValueError(f"--n must be an integer >= 1, got {args.n}")
+        if args.chunk_size < 1:
+            raise ValueError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
+        if args.steps < 2:
+            raise ValueError(f"--steps must be an integer >= 2, got {args.steps}")
+        lo, hi = args.tf_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"--tf-range must be 0 < LO <= HI seconds, got {lo} {hi}")
+        lo, hi = args.payload
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"--payload must be 0 < LO <= HI kg, got {lo} {hi}")
+        if not (math.isfinite(args.sway_deg) and 0 <= args.sway_deg < 90):
+            raise ValueError(f"--sway-deg must lie in [0, 90) deg, got {args.sway_deg}")
+        if not (math.isfinite(args.sway_rate) and args.sway_rate >= 0):
+            raise ValueError(f"--sway-rate must be >= 0 deg/s, got {args.sway_rate}")
+        if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
+            raise ValueError(f"--out must be a folder, got the file {args.out!r}")
+    except ValueError as e:
+        _error(str(e))
+        return EXIT_USAGE
+    import jax
+
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    settings = SweepSettings(
+        n=args.n, seed=args.seed, method=args.method, steps=args.steps, dtype=args.dtype,
+        chunk_size=args.chunk_size, tf_range=tuple(args.tf_range), sway_deg=args.sway_deg,
+        sway_rate_deg_s=args.sway_rate, payload_kg=tuple(args.payload), hinge=args.hinge,
+        evaluate=args.evaluate,
+    )
+    out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
+    log = (lambda *a: print(*a, file=sys.stderr))
+    try:
+        summary = run_sweep(settings, out, progress=not args.no_progress, log=log)
+    except SweepMismatch as e:
+        _error(str(e))
+        return EXIT_USAGE
+    args.no_files = False
+    return _emit(args, summary, format_sweep_table)
+
+
+def format_sweep_table(s: dict) -> str:
+    """The human-readable summary of a ``sweep``."""
+    fmt = lambda v, spec: "-" if v is None else format(v, spec)
+    reasons = ", ".join(f"{k}: {v}" for k, v in s["failure_reasons"].items() if v) or "none"
+    lines = [
+        f"jaxdp sweep: {s['n']} maneuvers (seed {s['settings']['seed']}), method "
+        f"{s['settings']['method']}, N = {s['settings']['steps']}, {s['settings']['dtype']} on "
+        f"{s['device_count']} x {s['device']}",
+        f"failures: {s['failures']} ({reasons})",
+        f"residual-sway ratio DP / quintic (worse of th5, th6): median "
+        f"{fmt(s['ratio_median'], '.3g')}, p95 {fmt(s['ratio_p95'], '.3g')}, max "
+        f"{fmt(s['ratio_max'], '.3g')}",
+    ]
+    if s.get("sim"):
+        lines.append(f"in the simulator ({s['sim']}, plain 60 Hz command): median "
+                     f"{fmt(s['sim_ratio_median'], '.3g')}, p95 {fmt(s['sim_ratio_p95'], '.3g')}"
+                     f", diverged {s['sim_diverged']}")
+    lines.append(
+        f"throughput: {fmt(s['plans_per_second'], '.4g')} plans/s (after the first chunk), "
+        f"{fmt(s['plans_per_second_with_compile'], '.4g')} with compilation; "
+        f"{s['planned_this_run']} planned this run"
+        + (f", resumed at chunk {s['resumed_from_chunk']}" if s["resumed_from_chunk"] else "")
+    )
+    files = [v for v in s.get("files", {}).values() if v and v != "-"]
+    if files:
+        lines.append("wrote: " + ", ".join(files))
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:

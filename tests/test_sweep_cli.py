@@ -1,0 +1,87 @@
+"""`jaxdp sweep`: incremental chunk files, resume after an interruption, summary JSON."""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from jaxdp import cli
+
+ARGS = ["sweep", "--n", "10", "--steps", "40", "--method", "lnt", "--chunk-size", "4",
+        "--no-progress", "--quiet"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "full"
+    assert cli.main(ARGS + ["--out", str(out), "--json", str(out) + ".json"]) == 0
+    return out, json.loads(open(str(out) + ".json").read())
+
+
+def test_summary_json_and_files(full):
+    out, s = full
+    for key in ("n", "failures", "ratio_median", "ratio_p95", "plans_per_second"):
+        assert key in s, key
+    assert s["n"] == 10 and s["chunks"] == 3 and s["resumed_from_chunk"] == 0
+    assert 0 < s["ratio_median"] <= s["ratio_p95"] < 1.0 and s["plans_per_second"] > 0
+    assert sorted(os.listdir(out / "chunks")) == [f"chunk_{i:06d}.npz" for i in range(3)]
+    with np.load(out / "results.npz") as z:
+        assert z["ratio"].shape == (10, 2) and z["q0"].shape == (10, 4)
+        ok = z["status"] == 0
+        np.testing.assert_allclose(z["ratio"], z["residual_sway"] / z["quintic_residual_sway"])
+        worst = z["ratio"][ok].max(axis=1)
+        assert s["ratio_median"] == pytest.approx(np.median(worst))
+    assert os.path.getsize(out / "histograms.png") > 0
+
+
+def test_interrupted_sweep_resumes_and_loses_nothing(full, tmp_path):
+    out, s = full
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    # As if killed while chunk 1 was being written: chunk 0 whole, a partial temporary file.
+    for name in ("chunk_000001.npz", "chunk_000002.npz"):
+        os.remove(part / "chunks" / name)
+    (part / "chunks" / "chunk_000001.npz.tmp123").write_bytes(b"partial")
+    for name in ("results.npz", "summary.json", "histograms.png"):
+        os.remove(part / name)
+    assert cli.main(ARGS + ["--out", str(part), "--json", str(tmp_path / "r.json")]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["resumed_from_chunk"] == 1 and r["planned_this_run"] == 6
+    with np.load(out / "results.npz") as a, np.load(part / "results.npz") as b:
+        for key in ("residual_sway", "quintic_residual_sway", "ratio", "status", "q0", "tf"):
+            np.testing.assert_allclose(b[key], a[key], rtol=1e-12, err_msg=key)
+    assert r["ratio_median"] == pytest.approx(s["ratio_median"], rel=1e-12)
+
+
+def test_other_settings_on_the_same_folder_are_refused(full, capsys):
+    out, _ = full
+    rc = cli.main([a if a != "40" else "50" for a in ARGS] + ["--out", str(out)])
+    assert rc == 2
+    assert "holds a sweep with other settings (steps differ" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--n", "0"], "--n must be"), (["--tf-range", "2", "1"], "--tf-range must be"),
+    (["--sway-deg", "95"], "--sway-deg must lie"), (["--payload", "0", "10"], "--payload must"),
+])  # fmt: skip
+def test_bad_input_names_the_option(argv, match, capsys):
+    assert cli.main(["sweep", "--n", "4"] + argv + ["--no-progress"]) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_sweep_with_simulator_evaluation(tmp_path):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "sim"
+    argv = ["sweep", "--n", "3", "--steps", "40", "--method", "lnt", "--chunk-size", "3",
+            "--evaluate", "mujoco", "--hinge", "physical", "--no-progress", "--quiet",
+            "--out", str(out), "--json", str(tmp_path / "s.json")]  # fmt: skip
+    assert cli.main(argv) == 0
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["sim"] == "mujoco" and s["sim_diverged"] == 0
+    with np.load(out / "results.npz") as z:
+        assert z["sim_ratio"].shape == (3, 2)
+        # The simulated quintic sways like the equations' quintic (same maneuver, same payload).
+        np.testing.assert_allclose(z["sim_quintic_residual_sway"], z["quintic_residual_sway"],
+                                   rtol=0.15)
