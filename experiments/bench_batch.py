@@ -1,0 +1,132 @@
+"""Batch planning throughput (issue 4, item 7): plans per second against batch size and N.
+
+The planner measured is `jaxdp.batch`'s chunk function, i.e. the complete plan of the core
+planner under `jax.vmap` (nominal quintic, linearization, backward DP pass as a `lax.scan`,
+forward pass, and the nonlinear check: the plan and its quintic simulated with a <= 1 ms
+RK4 step and their residual sway measured). This is the naive scan formulation the issue
+names as the baseline; no faster DP formulation is built yet, so the table has the baseline
+only. Per row: wall seconds of one call (median of `--repeats`, compile excluded and timed
+apart), plans per second, peak device memory (GPU: `memory_stats()["peak_bytes_in_use"]`),
+and the XLA cost-analysis FLOPs of the call, as a fraction of the device's peak
+(`--peak-tflops`, default from the device kind: H100 SXM 67 TFLOP/s FP32 / 34 FP64 non-tensor,
+H200 the same).
+
+Also a float32 against float64 comparison on `--f32-cases` random maneuvers (same
+scenarios): residual-sway difference and failures.
+
+    python experiments/bench_batch.py --platform cpu --batches 1 16 64 --steps-list 350
+    python experiments/bench_batch.py --platform cuda --batches 1 256 4096 16384 65536 \\
+        --json bench_batch_gpu.json                                   # on a GPU
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--platform", default="cpu")
+    ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+    ap.add_argument("--methods", nargs="+", default=["lnt", "iterated"])
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64])
+    ap.add_argument("--steps-list", type=int, nargs="+", default=[350])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--f32-cases", type=int, default=0,
+                    help="also compare float32 with float64 on this many random maneuvers")
+    ap.add_argument("--peak-tflops", type=float, default=None)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    os.environ["JAX_PLATFORMS"] = args.platform
+    import jax
+
+    if args.dtype == "float64" or args.f32_cases:
+        jax.config.update("jax_enable_x64", True)
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxdp
+    from jaxdp.batch import _plan_chunk, plan_batch
+    from jaxdp.metrics import default_substeps
+    from jaxdp.scenarios import random_scenarios
+
+    dev = jax.devices()[0]
+    dtype = jnp.float64 if args.dtype == "float64" else jnp.float32
+    peak = args.peak_tflops or {"float32": 67.0, "float64": 34.0}[args.dtype]
+    rows = []
+    params = jaxdp.CraneParams()
+    print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}",
+          flush=True)
+    print("| method | N | batch | compile s | call s | plans/s | peak memory MB | GFLOP/call "
+          "| fraction of peak |\n|---|---|---|---|---|---|---|---|---|", flush=True)
+    for method in args.methods:
+        for steps in args.steps_list:
+            cfg = jaxdp.PlannerConfig(steps=steps, method=method)
+            for b in args.batches:
+                s = random_scenarios(b, seed=0, dtype=dtype)
+                sub = default_substeps(6.0, steps)
+                p = jax.tree.map(lambda v: jnp.asarray(v, dtype), params)
+                t0 = time.perf_counter()
+                lowered = _plan_chunk.lower(s.maneuver, s.payload_mass, p, cfg, sub, False)
+                compiled = lowered.compile()
+                compile_s = time.perf_counter() - t0
+                try:
+                    cost = compiled.cost_analysis()
+                    cost = cost[0] if isinstance(cost, list) else cost
+                    flops = float(cost.get("flops", float("nan")))
+                except Exception:  # cost analysis is not available on every backend
+                    flops = float("nan")
+                run = lambda: jax.block_until_ready(compiled(s.maneuver, s.payload_mass, p))
+                run()
+                times = []
+                for _ in range(args.repeats):
+                    t0 = time.perf_counter()
+                    run()
+                    times.append(time.perf_counter() - t0)
+                call = statistics.median(times)
+                try:
+                    mem = dev.memory_stats()["peak_bytes_in_use"] / 2**20
+                except Exception:
+                    mem = float("nan")
+                frac = flops / call / (peak * 1e12)
+                row = dict(method=method, steps=steps, batch=b, compile_s=compile_s, call_s=call,
+                           plans_per_second=b / call, peak_memory_mb=mem, flops=flops,
+                           fraction_of_peak=frac)
+                rows.append(row)
+                print(f"| {method} | {steps} | {b} | {compile_s:.1f} | {call:.4g} | {b / call:.4g} "
+                      f"| {mem:.0f} | {flops / 1e9:.3g} | {frac:.2e} |", flush=True)
+    f32 = None
+    if args.f32_cases:
+        s64 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float64)
+        s32 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float32)
+        f32 = {}
+        for method in args.methods:
+            cfg = jaxdp.PlannerConfig(steps=args.steps_list[0], method=method)
+            r64 = plan_batch(s64, cfg, chunk_size=4096, progress=False)
+            p32 = jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), params)
+            r32 = plan_batch(s32, cfg, p32, chunk_size=4096, progress=False)
+            both = r64.ok & r32.ok
+            d = np.degrees(np.abs(r32.residual_sway[both] - r64.residual_sway[both]))
+            f32[method] = dict(cases=args.f32_cases, dtypes=[str(r32.residual_sway.dtype),
+                                                              str(r64.residual_sway.dtype)],
+                               failures_f64=int((~r64.ok).sum()),
+                               failures_f32=int((~r32.ok).sum()),
+                               residual_diff_deg_max=float(d.max()) if d.size else None,
+                               residual_diff_deg_p99=float(np.percentile(d, 99)) if d.size else None,
+                               residual_diff_deg_median=float(np.median(d)) if d.size else None)
+            print(f"float32 vs float64, {method}: {f32[method]}", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(dict(device=f"{dev.platform} ({dev.device_kind})", jax=jax.__version__,
+                           dtype=args.dtype, peak_tflops=peak, rows=rows, float32=f32,
+                           cpu_count=os.cpu_count()), f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
