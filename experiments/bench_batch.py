@@ -8,8 +8,9 @@ names as the baseline; no faster DP formulation is built yet, so the table has t
 only. Per row: wall seconds of one call (median of `--repeats`, compile excluded and timed
 apart), plans per second, peak device memory (GPU: `memory_stats()["peak_bytes_in_use"]`),
 and the XLA cost-analysis FLOPs of the call, as a fraction of the device's peak
-(`--peak-tflops`, default from the device kind: H100 SXM 67 TFLOP/s FP32 / 34 FP64 non-tensor,
-H200 the same).
+(`--peak-tflops`, default H100/H200 SXM non-tensor: 67 TFLOP/s FP32, 34 FP64). XLA's cost
+analysis counts a loop body once, not once per trip (the iterated method shows the same FLOPs
+as LNT), so these FLOPs and fractions are lower bounds, not the work done.
 
 Also a float32 against float64 comparison on `--f32-cases` random maneuvers (same
 scenarios): residual-sway difference and failures.
