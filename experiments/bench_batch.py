@@ -109,9 +109,9 @@ def main(argv=None):
         f32 = {}
         for method in args.methods:
             cfg = jaxdp.PlannerConfig(steps=args.steps_list[0], method=method)
-            r64 = plan_batch(s64, cfg, chunk_size=4096, progress=False)
+            r64 = plan_batch(s64, cfg, chunk_size=256, progress=False)
             p32 = jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), params)
-            r32 = plan_batch(s32, cfg, p32, chunk_size=4096, progress=False)
+            r32 = plan_batch(s32, cfg, p32, chunk_size=256, progress=False)
             both = r64.ok & r32.ok
             d = np.degrees(np.abs(r32.residual_sway[both] - r64.residual_sway[both]))
             f32[method] = dict(cases=args.f32_cases, dtypes=[str(r32.residual_sway.dtype),

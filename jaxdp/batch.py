@@ -146,7 +146,8 @@ def plan_batch(
     Args:
       scenarios: the batch (`random_scenarios`, `grid_scenarios`).
       config: planner settings (static); params: the crane (its m is replaced per case).
-      chunk_size: cases per compiled call (rounded up to a multiple of the device count).
+      chunk_size: cases per compiled call (at most the batch; rounded up to a multiple of the
+        device count).
       devices: devices to spread each chunk over (default all local devices).
       keep_plans: also return the plans' accelerations (B, N, 4) (memory: 16 N bytes a case
         in float32).
@@ -163,8 +164,9 @@ def plan_batch(
         raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
     mesh = batch_mesh(devices)
     n_dev = mesh.devices.size
-    chunk = -(-int(chunk_size) // n_dev) * n_dev
     b = scenarios.size
+    # A batch smaller than a chunk is one chunk of its own size (no padding to chunk_size).
+    chunk = -(-min(int(chunk_size), b) // n_dev) * n_dev
     n_chunks = -(-b // chunk)
     substeps = default_substeps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
