@@ -53,7 +53,9 @@ output, in --out DIR (rerun the same command on it to resume an interrupted swee
 
 JSON keys: n, failures, failure_reasons, ratio_median, ratio_p95, ratio_max
   (the worse of th5, th6 of DP / quintic residual sway, ok cases), plans_per_second
-  (after the first chunk), plans_per_second_with_compile, settings, device; with
+  (after the first chunk; with a single chunk compilation included, and
+  plans_per_second_includes_compile true), plans_per_second_with_compile, settings,
+  device; with
   --evaluate also sim_ratio_median, sim_ratio_p95, sim_diverged.
 
 example: jaxdp sweep --n 2000 --seed 1 --json -
@@ -301,6 +303,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--method", default=defaults.method, choices=METHODS,
                    help="planner method (default %(default)s)")
     w.add_argument("--steps", type=int, default=defaults.steps, help="DP steps N (default 350)")
+    w.add_argument("--passes", type=int, default=None,
+                   help="LCSI passes or iterated's maximum iterations (default 4 / 8); under vmap "
+                   "every case runs all of them, and on random maneuvers 8 leave ~7 %% flagged "
+                   "'not converged' (their plans reach ~1e-6 of the quintic), 16 about 1 %%")
     w.add_argument("--dtype", default="float64", choices=("float64", "float32"),
                    help="array precision (default float64)")
     w.add_argument("--chunk-size", type=int, default=1024,
@@ -854,6 +860,8 @@ def _cmd_sweep(args) -> int:
             raise ValueError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
         if args.steps < 2:
             raise ValueError(f"--steps must be an integer >= 2, got {args.steps}")
+        if args.passes is not None and args.passes < 1:
+            raise ValueError(f"--passes must be an integer >= 1, got {args.passes}")
         lo, hi = args.tf_range
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
             raise ValueError(f"--tf-range must be 0 < LO <= HI seconds, got {lo} {hi}")
@@ -877,7 +885,7 @@ def _cmd_sweep(args) -> int:
         n=args.n, seed=args.seed, method=args.method, steps=args.steps, dtype=args.dtype,
         chunk_size=args.chunk_size, tf_range=tuple(args.tf_range), sway_deg=args.sway_deg,
         sway_rate_deg_s=args.sway_rate, payload_kg=tuple(args.payload), hinge=args.hinge,
-        evaluate=args.evaluate,
+        evaluate=args.evaluate, passes=args.passes,
     )
     out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
     log = (lambda *a: print(*a, file=sys.stderr))
@@ -908,7 +916,10 @@ def format_sweep_table(s: dict) -> str:
                      f"{fmt(s['sim_ratio_median'], '.3g')}, p95 {fmt(s['sim_ratio_p95'], '.3g')}"
                      f", diverged {s['sim_diverged']}")
     lines.append(
-        f"throughput: {fmt(s['plans_per_second'], '.4g')} plans/s (after the first chunk), "
+        f"throughput: {fmt(s['plans_per_second'], '.4g')} plans/s "
+        + ("(one chunk: compilation included), " if s.get("plans_per_second_includes_compile")
+           else "(after the first chunk), ")
+        + 
         f"{fmt(s['plans_per_second_with_compile'], '.4g')} with compilation; "
         f"{s['planned_this_run']} planned this run"
         + (f", resumed at chunk {s['resumed_from_chunk']}" if s["resumed_from_chunk"] else "")

@@ -52,6 +52,7 @@ class SweepSettings(NamedTuple):
     payload_kg: tuple = (495.0, 1500.0)
     hinge: str = "paper"
     evaluate: str | None = None
+    passes: int | None = None
 
     def to_json(self) -> dict:
         d = self._asdict()
@@ -63,7 +64,7 @@ def _config(s: SweepSettings):
     from .planner import PlannerConfig
 
     return PlannerConfig(steps=s.steps, method=s.method, discretization=s.discretization,
-                         penalty=s.penalty).validate()
+                         penalty=s.penalty, passes=s.passes).validate()
 
 
 def _params(s: SweepSettings):
@@ -267,6 +268,8 @@ def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks, jax) -> di
         "ratio_definition": "max over th5, th6 of DP residual sway / quintic residual sway, "
                             "on jaxdp's equations, ok cases only",
         "plans_per_second": steady_n / steady_t if steady_t > 0 else None,
+        # With one chunk planned in this run there is no call without compilation to time.
+        "plans_per_second_includes_compile": len(times) == 1,
         "plans_per_second_with_compile": planned / wall if planned and wall > 0 else None,
         "planned_this_run": planned,
         "resumed_from_chunk": start,
