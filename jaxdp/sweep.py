@@ -176,8 +176,6 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
     wall = time.perf_counter() - t0
     result = load_sweep(out_dir)
     summary = _summary(result, s, times, wall, start, n_chunks, jax)
-    with open(os.path.join(out_dir, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2)
     _save_npz(os.path.join(out_dir, "results.npz"), **result)
     _histograms(result, os.path.join(out_dir, "histograms.png"), s)
     summary["files"] = {k: os.path.join(out_dir, v) for k, v in (

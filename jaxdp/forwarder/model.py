@@ -321,20 +321,24 @@ def state_to_qpos_qvel(model, x):
 
 
 def qpos_qvel_to_state(model, qpos, qvel):
-    """jaxdp's state x (12,) from MuJoCo's (qpos, qvel); th5 in the paper's convention (F_C1)."""
+    """jaxdp's state x (..., 12) from MuJoCo's (qpos, qvel) (..., nq), (..., nv).
+
+    th5 is in the paper's convention (from F_C1); leading axes (time, batch) are kept.
+    """
+    qpos, qvel = np.asarray(qpos), np.asarray(qvel)
     adr = joint_addresses(model)
-    x = np.zeros(12)
+    x = np.zeros(qpos.shape[:-1] + (12,))
     for i, name in enumerate(ACTUATED_JOINTS):
-        x[2 * i], x[2 * i + 1] = qpos[adr[name][0]], qvel[adr[name][1]]
-    pitch, pitch_d = x[2] + x[4], x[3] + x[5]
-    th5, th5d = qpos[adr["th5"][0]], qvel[adr["th5"][1]]
+        x[..., 2 * i], x[..., 2 * i + 1] = qpos[..., adr[name][0]], qvel[..., adr[name][1]]
+    pitch, pitch_d = x[..., 2] + x[..., 4], x[..., 3] + x[..., 5]
+    th5, th5d = qpos[..., adr["th5"][0]], qvel[..., adr["th5"][1]]
     if "level" in adr:  # g5's parent has F_C1's orientation once level = -(th2 + th3)
-        th5 = th5 + qpos[adr["level"][0]] + pitch
-        th5d = th5d + qvel[adr["level"][1]] + pitch_d
+        th5 = th5 + qpos[..., adr["level"][0]] + pitch
+        th5d = th5d + qvel[..., adr["level"][1]] + pitch_d
     else:
         th5, th5d = th5 + pitch, th5d + pitch_d
-    x[8], x[9] = th5, th5d
-    x[10], x[11] = qpos[adr["th6"][0]], qvel[adr["th6"][1]]
+    x[..., 8], x[..., 9] = th5, th5d
+    x[..., 10], x[..., 11] = qpos[..., adr["th6"][0]], qvel[..., adr["th6"][1]]
     return x
 
 

@@ -39,11 +39,10 @@ import numpy as np
 
 from ..crane.params import CraneParams
 from .model import (
-    ACTUATED_JOINTS,
     build_mjcf,
     crane_addresses,
     full_mass_matrix,
-    joint_addresses,
+    qpos_qvel_to_state,
     state_to_qpos_qvel,
 )
 
@@ -224,23 +223,11 @@ def rollout_states(models, x0s, ctrls, nthread: int | None = None):
     qvel = np.concatenate(
         [np.stack(states0)[:, None, 1 + nq : 1 + nq + nv], state[:, :, 1 + nq : 1 + nq + nv]], axis=1
     )
-    x = _states(model, qpos, qvel)
+    x = qpos_qvel_to_state(model, qpos, qvel)
     dt = model.opt.timestep
     expected = np.arange(t.shape[1]) * dt
     diverged = np.any(np.abs(t - expected) > 0.5 * dt, axis=1) | ~np.all(np.isfinite(x), axis=(1, 2))
     return t, x, diverged
-
-
-def _states(model, qpos, qvel):
-    """Vectorized `qpos_qvel_to_state` (physical variant) over leading axes."""
-    adr = joint_addresses(model)
-    x = np.zeros(qpos.shape[:-1] + (12,))
-    for i, name in enumerate(ACTUATED_JOINTS):
-        x[..., 2 * i], x[..., 2 * i + 1] = qpos[..., adr[name][0]], qvel[..., adr[name][1]]
-    x[..., 8] = qpos[..., adr["th5"][0]] + x[..., 2] + x[..., 4]
-    x[..., 9] = qvel[..., adr["th5"][1]] + x[..., 3] + x[..., 5]
-    x[..., 10], x[..., 11] = qpos[..., adr["th6"][0]], qvel[..., adr["th6"][1]]
-    return x
 
 
 def simulate_servo(
