@@ -3,10 +3,21 @@
 The planner measured is `jaxdp.batch`'s chunk function, i.e. the complete plan of the core
 planner under `jax.vmap` (nominal quintic, linearization, backward DP pass as a `lax.scan`,
 forward pass, and the nonlinear check: the plan and its quintic simulated with a <= 1 ms
-RK4 step and their residual sway measured). This is the naive scan formulation the issue
-names as the baseline; no faster DP formulation is built yet, so the table has the baseline
-only. Per row: wall seconds of one call (median of `--repeats`, compile excluded and timed
+RK4 step and their residual sway measured), for each DP formulation of `--formulations`:
+
+* ``riccati``: the naive scan, the baseline: the Riccati DP of eqs. 19-22 as one
+  `lax.scan` per pass (`PlannerConfig(solver="riccati")`; the iterated method's line search
+  then tries open- and closed-loop steps, 16 trial rollouts);
+* ``gramian``: the closed-form solve through the reachability Gramian (`jaxdp.gramian`,
+  the default; iterated: 8 open-loop trial rollouts);
+* ``gramian-parallel``: the same with the suffix products by associative scan;
+* ``gramian-unroll``: the default with every scan unrolled `--unroll` times;
+* ``gramian-coarse``: the default with the nonlinear check on a 2.5 ms RK4 step instead of
+  1 ms (`plan_batch(check_dt=...)`).
+
+Per row: wall seconds of one call (median of `--repeats`, compile excluded and timed
 apart), plans per second, peak device memory (GPU: `memory_stats()["peak_bytes_in_use"]`),
+(the process's peak so far, so a row after a larger one shows that one's),
 and the XLA cost-analysis FLOPs of the call, as a fraction of the device's peak
 (`--peak-tflops`, default H100/H200 SXM non-tensor: 67 TFLOP/s FP32, 34 FP64). XLA's cost
 analysis counts a loop body once, not once per trip (the iterated method shows the same FLOPs
@@ -23,6 +34,7 @@ scenarios): residual-sway difference and failures.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import statistics
@@ -35,6 +47,12 @@ def main(argv=None):
     ap.add_argument("--platform", default="cpu")
     ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
     ap.add_argument("--methods", nargs="+", default=["lnt", "iterated"])
+    ap.add_argument("--formulations", nargs="+", default=["riccati", "gramian"],
+                    choices=("riccati", "gramian", "gramian-parallel", "gramian-unroll",
+                             "gramian-coarse"))
+    ap.add_argument("--unroll", type=int, default=8)
+    ap.add_argument("--max-batch-iterated", type=int, default=None,
+                    help="skip iterated rows above this batch (memory)")
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64])
     ap.add_argument("--steps-list", type=int, nargs="+", default=[350])
     ap.add_argument("--repeats", type=int, default=3)
@@ -64,64 +82,74 @@ def main(argv=None):
     params = jaxdp.CraneParams()
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}",
           flush=True)
-    print("| method | N | batch | compile s | call s | plans/s | peak memory MB | GFLOP/call "
-          "| fraction of peak |\n|---|---|---|---|---|---|---|---|---|", flush=True)
-    for method in args.methods:
-        for steps in args.steps_list:
-            cfg = jaxdp.PlannerConfig(steps=steps, method=method)
-            for b in args.batches:
-                s = random_scenarios(b, seed=0, dtype=dtype)
-                sub = default_substeps(6.0, steps)
-                p = jax.tree.map(lambda v: jnp.asarray(v, dtype), params)
-                t0 = time.perf_counter()
-                lowered = _plan_chunk.lower(s.maneuver, s.payload_mass, p, cfg, sub, False)
-                compiled = lowered.compile()
-                compile_s = time.perf_counter() - t0
-                try:
-                    cost = compiled.cost_analysis()
-                    cost = cost[0] if isinstance(cost, list) else cost
-                    flops = float(cost.get("flops", float("nan")))
-                except Exception:  # cost analysis is not available on every backend
-                    flops = float("nan")
-                run = lambda: jax.block_until_ready(compiled(s.maneuver, s.payload_mass, p))
-                run()
-                times = []
-                for _ in range(args.repeats):
-                    t0 = time.perf_counter()
-                    run()
-                    times.append(time.perf_counter() - t0)
-                call = statistics.median(times)
-                try:
-                    mem = dev.memory_stats()["peak_bytes_in_use"] / 2**20
-                except Exception:
-                    mem = float("nan")
-                frac = flops / call / (peak * 1e12)
-                row = dict(method=method, steps=steps, batch=b, compile_s=compile_s, call_s=call,
-                           plans_per_second=b / call, peak_memory_mb=mem, flops=flops,
-                           fraction_of_peak=frac)
-                rows.append(row)
-                print(f"| {method} | {steps} | {b} | {compile_s:.1f} | {call:.4g} | {b / call:.4g} "
-                      f"| {mem:.0f} | {flops / 1e9:.3g} | {frac:.2e} |", flush=True)
+    print("| method | formulation | N | batch | compile s | call s | plans/s | peak memory MB "
+          "| GFLOP/call | fraction of peak |\n|---|---|---|---|---|---|---|---|---|---|",
+          flush=True)
+    overrides = {"riccati": dict(solver="riccati"), "gramian": {},
+                 "gramian-parallel": dict(parallel=True),
+                 "gramian-unroll": dict(unroll=args.unroll), "gramian-coarse": {}}
+    for method, steps, b, form in itertools.product(args.methods, args.steps_list,
+                                                   args.batches, args.formulations):
+        if method == "iterated" and b > (args.max_batch_iterated or b):
+            continue
+        cfg = jaxdp.PlannerConfig(steps=steps, method=method, **overrides[form])
+        s = random_scenarios(b, seed=0, dtype=dtype)
+        sub = default_substeps(6.0, steps, 2.5e-3 if form == "gramian-coarse" else 1e-3)
+        p = jax.tree.map(lambda v: jnp.asarray(v, dtype), params)
+        t0 = time.perf_counter()
+        lowered = _plan_chunk.lower(s.maneuver, s.payload_mass, p, cfg, sub, False)
+        compiled = lowered.compile()
+        compile_s = time.perf_counter() - t0
+        try:
+            cost = compiled.cost_analysis()
+            cost = cost[0] if isinstance(cost, list) else cost
+            flops = float(cost.get("flops", float("nan")))
+        except Exception:  # cost analysis is not available on every backend
+            flops = float("nan")
+        run = lambda: jax.block_until_ready(compiled(s.maneuver, s.payload_mass, p))
+        run()
+        times = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            run()
+            times.append(time.perf_counter() - t0)
+        call = statistics.median(times)
+        try:
+            mem = dev.memory_stats()["peak_bytes_in_use"] / 2**20
+        except Exception:
+            mem = float("nan")
+        frac = flops / call / (peak * 1e12)
+        row = dict(method=method, formulation=form, steps=steps, batch=b,
+                   compile_s=compile_s, call_s=call,
+                   plans_per_second=b / call, peak_memory_mb=mem, flops=flops,
+                   fraction_of_peak=frac)
+        rows.append(row)
+        print(f"| {method} | {form} | {steps} | {b} | {compile_s:.1f} | {call:.4g} "
+              f"| {b / call:.4g} "
+              f"| {mem:.0f} | {flops / 1e9:.3g} | {frac:.2e} |", flush=True)
     f32 = None
     if args.f32_cases:
         s64 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float64)
         s32 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float32)
         f32 = {}
-        for method in args.methods:
-            cfg = jaxdp.PlannerConfig(steps=args.steps_list[0], method=method)
+        for method, form in itertools.product(args.methods, ("riccati", "gramian")):
+            cfg = jaxdp.PlannerConfig(steps=args.steps_list[0], method=method,
+                                      **overrides[form])
             r64 = plan_batch(s64, cfg, chunk_size=256, progress=False)
             p32 = jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), params)
             r32 = plan_batch(s32, cfg, p32, chunk_size=256, progress=False)
             both = r64.ok & r32.ok
             d = np.degrees(np.abs(r32.residual_sway[both] - r64.residual_sway[both]))
-            f32[method] = dict(cases=args.f32_cases, dtypes=[str(r32.residual_sway.dtype),
-                                                              str(r64.residual_sway.dtype)],
-                               failures_f64=int((~r64.ok).sum()),
-                               failures_f32=int((~r32.ok).sum()),
-                               residual_diff_deg_max=float(d.max()) if d.size else None,
-                               residual_diff_deg_p99=float(np.percentile(d, 99)) if d.size else None,
-                               residual_diff_deg_median=float(np.median(d)) if d.size else None)
-            print(f"float32 vs float64, {method}: {f32[method]}", flush=True)
+            q = lambda fn: float(fn(d)) if d.size else None
+            f32[f"{method} {form}"] = dict(
+                cases=args.f32_cases,
+                dtypes=[str(r32.residual_sway.dtype), str(r64.residual_sway.dtype)],
+                failures_f64=int((~r64.ok).sum()), failures_f32=int((~r32.ok).sum()),
+                residual_diff_deg_max=q(np.max),
+                residual_diff_deg_p99=q(lambda v: np.percentile(v, 99)),
+                residual_diff_deg_median=q(np.median),
+            )
+            print(f"float32 vs float64, {method} {form}: {f32[f'{method} {form}']}", flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(device=f"{dev.platform} ({dev.device_kind})", jax=jax.__version__,

@@ -27,7 +27,8 @@ from __future__ import annotations
 import functools
 import math
 import sys
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -36,7 +37,7 @@ import numpy as np
 from .crane.params import CraneParams
 from .maneuvers import Maneuver, validate_maneuver
 from .metrics import default_substeps, evaluate
-from .planner import PlannerConfig, plan, plan_quintic
+from .planner import PlannerConfig, plan
 from .scenarios import Scenarios
 
 __all__ = ["BatchResult", "STATUS", "plan_batch", "summarize", "batch_mesh"]
@@ -77,9 +78,10 @@ def _case(m: Maneuver, mass, params: CraneParams, config: PlannerConfig, substep
           keep_plans: bool):
     p = params._replace(m=mass)
     dp = plan(m, p, config)
-    q_us, _ = plan_quintic(m, p, config.steps, config.substeps)
-    md, _ = evaluate(dp.us, m, p, substeps=substeps)
-    mq, _ = evaluate(q_us, m, p, substeps=substeps)
+    # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
+    check = lambda us: evaluate(us, m, p, substeps=substeps, unroll=config.unroll)[0]
+    both = jax.vmap(check)(jnp.stack([dp.us, dp.nominal_us]))
+    md, mq = jax.tree.map(lambda v: v[0], both), jax.tree.map(lambda v: v[1], both)
     status = jnp.where(
         ~dp.finite, 1, jnp.where(~dp.converged, 2, jnp.where(~(md.finite & mq.finite), 3, 0))
     )
@@ -140,6 +142,7 @@ def plan_batch(
     progress: bool = True,
     on_chunk: Callable | None = None,
     start_chunk: int = 0,
+    check_dt: float = 1e-3,
 ) -> BatchResult:
     """Plan and judge every case of `scenarios` (see the module docstring).
 
@@ -154,6 +157,9 @@ def plan_batch(
       progress: show a progress bar over chunks (stderr).
       on_chunk: called as on_chunk(start, stop, BatchResult of that chunk) after each chunk.
       start_chunk: skip the chunks before this one (resuming); their rows are NaN / status -1.
+      check_dt: the nonlinear check's RK4 step is at most this [s] over [0, tf] (default
+        1 ms, as for `jaxdp plan`; the 6 s window after tf is sampled every 5 ms with
+        2.5 ms RK4 steps).
 
     Returns:
       `BatchResult` (NumPy arrays).
@@ -168,7 +174,10 @@ def plan_batch(
     # A batch smaller than a chunk is one chunk of its own size (no padding to chunk_size).
     chunk = -(-min(int(chunk_size), b) // n_dev) * n_dev
     n_chunks = -(-b // chunk)
-    substeps = default_substeps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps)
+    if not (isinstance(check_dt, (int, float)) and 0 < check_dt <= 0.1):
+        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
+    substeps = default_substeps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps,
+                                check_dt)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     params_dev = jax.device_put(params, replicated)

@@ -91,7 +91,7 @@ def _dp_step(carry, stage):
     return (W_new, v_new, zeta_new), (K, k, W_new, v_new, zeta_new)
 
 
-def solve_lq(problem: LQProblem) -> LQSolution:
+def solve_lq(problem: LQProblem, unroll: int = 1) -> LQSolution:
     """Backward DP recursion (eqs. 19-22) as one `lax.scan(reverse=True)`.
 
     >>> import jax.numpy as jnp
@@ -112,7 +112,9 @@ def solve_lq(problem: LQProblem) -> LQSolution:
     # Full-precision products: on NVIDIA GPUs float32 matmuls default to TF32, which
     # ruins the recursion at large penalties.
     with jax.default_matmul_precision("highest"):
-        _, (K, k, W, v, zeta) = jax.lax.scan(_dp_step, terminal, stages, reverse=True)
+        _, (K, k, W, v, zeta) = jax.lax.scan(
+            _dp_step, terminal, stages, reverse=True, unroll=unroll
+        )
     return LQSolution(
         K,
         k,
@@ -122,7 +124,7 @@ def solve_lq(problem: LQProblem) -> LQSolution:
     )
 
 
-def rollout_lq(solution: LQSolution, problem: LQProblem, x0):
+def rollout_lq(solution: LQSolution, problem: LQProblem, x0, unroll: int = 1):
     """Forward pass: apply u_k = K_k x_k + k_k to the linear system of eq. 12.
 
     Returns:
@@ -137,7 +139,7 @@ def rollout_lq(solution: LQSolution, problem: LQProblem, x0):
 
     stages = (solution.K, solution.k, problem.A, problem.B, problem.c)
     with jax.default_matmul_precision("highest"):
-        _, (xs, us) = jax.lax.scan(body, x0, stages)
+        _, (xs, us) = jax.lax.scan(body, x0, stages, unroll=unroll)
     return jnp.concatenate([x0[None], xs], axis=0), us
 
 

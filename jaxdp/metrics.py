@@ -70,6 +70,7 @@ def evaluate(
     hold_time: float = HOLD_TIME,
     hold_steps: int = 1200,
     hold_substeps: int = 2,
+    unroll: int = 1,
 ):
     """Simulate held inputs and measure the maneuver.
 
@@ -81,6 +82,7 @@ def evaluate(
       hold_time: residual window after tf [s].
       hold_steps: samples in the window (static); the maximum is taken over them.
       hold_substeps: RK4 steps per sample (static).
+      unroll: `lax.scan` unrolling of the rollouts (static).
 
     Returns:
       (Metrics, Trajectory) with the trajectory over [0, tf + hold_time].
@@ -88,8 +90,8 @@ def evaluate(
     N = us.shape[0]
     x0 = initial_state(maneuver).astype(us.dtype)
     h = maneuver.tf / N
-    xs = simulate(x0, us, h, params, substeps)
-    hold = simulate_hold(xs[-1], hold_time, params, hold_steps, hold_substeps)
+    xs = simulate(x0, us, h, params, substeps, unroll=unroll)
+    hold = simulate_hold(xs[-1], hold_time, params, hold_steps, hold_substeps, unroll)
     window = jnp.concatenate([xs[-1:, jnp.array([8, 10])], hold[:, jnp.array([8, 10])]], axis=0)
     metrics = Metrics(
         residual_sway=jnp.max(jnp.abs(window), axis=0),
@@ -108,4 +110,6 @@ def evaluate(
     return metrics, Trajectory(t, jnp.concatenate([xs, hold], axis=0))
 
 
-evaluate_jit = jax.jit(evaluate, static_argnames=("substeps", "hold_steps", "hold_substeps"))
+evaluate_jit = jax.jit(
+    evaluate, static_argnames=("substeps", "hold_steps", "hold_substeps", "unroll")
+)

@@ -45,16 +45,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from .crane.params import CraneParams
+from .gramian import solve_terminal_lq
 from .linearize import DISCRETIZATIONS, linearize
 from .lqr import LQProblem, rollout_lq, solve_lq
 from .maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
 from .nominal import quintic_inputs
 from .sim import rk4_step, simulate
 
-__all__ = ["METHODS", "EFFORTS", "PlannerConfig", "Plan", "plan", "plan_quintic", "problem_cost"]
+__all__ = ["METHODS", "EFFORTS", "SOLVERS", "PlannerConfig", "Plan", "plan", "plan_quintic", "problem_cost"]
 
 METHODS = ("lnt", "lcsi", "iterated")
 EFFORTS = ("integral", "sum")
+SOLVERS = ("gramian", "riccati")
 _LINE_SEARCH = tuple(0.5**i for i in range(8))
 
 
@@ -71,6 +73,16 @@ class PlannerConfig(NamedTuple):
         iterated method's maximum iterations (default 8). Ignored by LNT.
       substeps: RK4 substeps per step in the nominal simulation and rollouts.
       tol: iterated method: stop when the relative cost decrease falls below it.
+      solver: how each pass's LQ problem is solved. "gramian" (default): in closed form
+        through the reachability Gramian (`jaxdp.gramian`): the same minimiser as the DP,
+        about 9 times cheaper, and exact in float32 where the Riccati recursion loses the
+        answer at large p / h; the iterated method's line search then tries open-loop
+        steps only. "riccati": the DP recursion of eqs. 19-22 (`jaxdp.lqr`), whose
+        feedback gains K_k also give the iterated method closed-loop trial steps.
+      parallel: "gramian" only: suffix products by `lax.associative_scan` (O(log N)
+        depth; for long horizons on a GPU) instead of a sequential scan.
+      unroll: `lax.scan` unrolling of the rollouts and recursions (fewer loop trips, a
+        larger program; helps launch-bound GPU runs).
     """
 
     steps: int = 350
@@ -81,6 +93,9 @@ class PlannerConfig(NamedTuple):
     passes: int | None = None
     substeps: int = 1
     tol: float = 1e-4
+    solver: str = "gramian"
+    parallel: bool = False
+    unroll: int = 1
 
     def validate(self) -> PlannerConfig:
         """Raise ValueError naming the offending field; return self with defaults filled in."""
@@ -105,6 +120,12 @@ class PlannerConfig(NamedTuple):
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
         if not self.tol >= 0:
             raise ValueError(f"tol must be >= 0, got {self.tol!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.parallel and self.solver != "gramian":
+            raise ValueError("parallel=True needs solver='gramian' (the Riccati DP is sequential)")
+        if not isinstance(self.unroll, (int, np.integer)) or self.unroll < 1:
+            raise ValueError(f"unroll must be an integer >= 1, got {self.unroll!r}")
         return self
 
 
@@ -187,16 +208,29 @@ def _absolute_problem(A, B, x_goal, h, config: PlannerConfig) -> LQProblem:
     return _penalty_problem(A, B, zero_offset, -x_goal, h, config)
 
 
+def _open_loop_correction(A, B, input_offset, terminal_offset, z0, h, config: PlannerConfig):
+    """The LQ pass's optimal inputs v_k for z_{k+1} = A_k z_k + B_k v_k from z_0 = `z0`
+    (the problem of `_penalty_problem`), by the configured solver."""
+    if config.solver == "gramian":
+        w = _effort_weight(h, config)
+        sol = solve_terminal_lq(A, B, input_offset, terminal_offset, w, config.penalty, z0,
+                                config.parallel, config.unroll)
+        return sol.v
+    prob = _penalty_problem(A, B, input_offset, terminal_offset, h, config)
+    _, v = rollout_lq(solve_lq(prob, config.unroll), prob, z0, config.unroll)
+    return v
+
+
 def _nominal(m: Maneuver, params: CraneParams, config: PlannerConfig):
     N = config.steps
     h = m.tf / N
     x0 = initial_state(m)
     ubar = quintic_inputs(m.q0, m.qf, m.tf, N).astype(x0.dtype)
-    xbar = simulate(x0, ubar, h, params, config.substeps)
+    xbar = simulate(x0, ubar, h, params, config.substeps, unroll=config.unroll)
     return h, x0, ubar, xbar
 
 
-def _closed_loop_rollout(x0, xs_hat, us_hat, K, k, alpha, h, params, substeps):
+def _closed_loop_rollout(x0, xs_hat, us_hat, K, k, alpha, h, params, substeps, unroll=1):
     """Nonlinear forward pass u = u_hat + alpha k + K (x - x_hat)."""
 
     def body(x, stage):
@@ -205,7 +239,7 @@ def _closed_loop_rollout(x0, xs_hat, us_hat, K, k, alpha, h, params, substeps):
         x_next = rk4_step(x, u, h, params, substeps)
         return x_next, (x_next, u)
 
-    _, (xs, us) = jax.lax.scan(body, x0, (xs_hat[:-1], us_hat, K, k))
+    _, (xs, us) = jax.lax.scan(body, x0, (xs_hat[:-1], us_hat, K, k), unroll=unroll)
     return jnp.concatenate([x0[None], xs], axis=0), us
 
 
@@ -213,14 +247,16 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
     h, x0, ubar, xbar = _nominal(m, params, config)
     x_goal = goal_state(m).astype(x0.dtype)
     lin = lambda xs, us: linearize(xs, us, h, params, config.discretization, config.substeps)
+    sim = lambda us: simulate(x0, us, h, params, config.substeps, unroll=config.unroll)
     terminal_error = lambda xs: jnp.linalg.norm(xs[-1] - x_goal)
+    zero = jnp.zeros_like(x0)
 
     if config.method == "lnt":
         A, B = lin(xbar, ubar)
-        prob = _deviation_problem(A, B, xbar, ubar, ubar, x_goal, h, config)
-        _, dus = rollout_lq(solve_lq(prob), prob, jnp.zeros_like(x0))  # x_1* = 0 (eq. 36)
+        # Deviations about the nominal (eqs. 33-37) from x_1* = 0 (eq. 36).
+        dus = _open_loop_correction(A, B, ubar - ubar, xbar[-1] - x_goal, zero, h, config)
         us = ubar + dus
-        xs = simulate(x0, us, h, params, config.substeps)
+        xs = sim(us)
         cost = problem_cost(xs, us, ubar, x_goal, h, config)[None]
         err = terminal_error(xs)[None]
         iterations, converged = jnp.array(1), jnp.array(True)
@@ -230,9 +266,9 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
         def lcsi_pass(carry, _):
             xs_hat, us_hat = carry
             A, B = lin(xs_hat, us_hat)
-            prob = _absolute_problem(A, B, x_goal, h, config)
-            _, us = rollout_lq(solve_lq(prob), prob, x0)
-            xs = simulate(x0, us, h, params, config.substeps)
+            # Absolute variables (eqs. 12, 28): v = u, z = x, d = 0, e = -x_f, z_0 = x_0.
+            us = _open_loop_correction(A, B, jnp.zeros_like(us_hat), -x_goal, x0, h, config)
+            xs = sim(us)
             zero_ref = jnp.zeros_like(us)
             out = (problem_cost(xs, us, zero_ref, x_goal, h, config), terminal_error(xs))
             return (xs, us), out
@@ -247,21 +283,29 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
         def gauss_newton_step(carry):
             xs_hat, us_hat, J, _, count = carry
             A, B = lin(xs_hat, us_hat)
-            prob = _deviation_problem(A, B, xs_hat, us_hat, ubar, x_goal, h, config)
-            sol = solve_lq(prob)
-            # Line search over two forward passes: open loop u_hat + alpha du (du from the
-            # linear model, as in LNT; robust far from the optimum) and closed loop
-            # u_hat + alpha k + K (x - x_hat) (iLQR; faster near it). Keep the cheapest.
-            _, dus = rollout_lq(sol, prob, jnp.zeros_like(x0))
-            open_us = us_hat[None] + alphas[:, None, None] * dus[None]
-            open_xs = jax.vmap(lambda u: simulate(x0, u, h, params, config.substeps))(open_us)
-            closed_xs, closed_us = jax.vmap(
-                lambda a: _closed_loop_rollout(
-                    x0, xs_hat, us_hat, sol.K, sol.k, a, h, params, config.substeps
+            # Line search over forward passes: open loop u_hat + alpha du (du from the
+            # linear model, as in LNT; robust far from the optimum) and, with the Riccati
+            # solver, closed loop u_hat + alpha k + K (x - x_hat) (iLQR; faster near it).
+            # Keep the cheapest.
+            if config.solver == "gramian":
+                dus = _open_loop_correction(
+                    A, B, us_hat - ubar, xs_hat[-1] - x_goal, zero, h, config
                 )
-            )(alphas)
-            trial_xs = jnp.concatenate([open_xs, closed_xs], axis=0)
-            trial_us = jnp.concatenate([open_us, closed_us], axis=0)
+            else:
+                prob = _deviation_problem(A, B, xs_hat, us_hat, ubar, x_goal, h, config)
+                sol = solve_lq(prob, config.unroll)
+                _, dus = rollout_lq(sol, prob, zero, config.unroll)
+            trial_us = us_hat[None] + alphas[:, None, None] * dus[None]
+            trial_xs = jax.vmap(sim)(trial_us)
+            if config.solver == "riccati":
+                closed_xs, closed_us = jax.vmap(
+                    lambda a: _closed_loop_rollout(
+                        x0, xs_hat, us_hat, sol.K, sol.k, a, h, params, config.substeps,
+                        config.unroll,
+                    )
+                )(alphas)
+                trial_xs = jnp.concatenate([trial_xs, closed_xs], axis=0)
+                trial_us = jnp.concatenate([trial_us, closed_us], axis=0)
             cost_of = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config)
             Js = jax.vmap(cost_of)(trial_xs, trial_us)
             Js = jnp.where(jnp.isfinite(Js), Js, jnp.inf)

@@ -53,7 +53,7 @@ class Scenarios(NamedTuple):
     def size(self) -> int:
         return int(np.shape(self.payload_mass)[0])
 
-    def take(self, index) -> "Scenarios":
+    def take(self, index) -> Scenarios:
         """The cases at `index` (a slice or an integer array)."""
         return Scenarios(Maneuver(*(v[index] for v in self.maneuver)), self.payload_mass[index])
 

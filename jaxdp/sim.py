@@ -16,12 +16,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .crane.dynamics import dynamics
+from .crane.dynamics import dynamics, sway_forcing, sway_rhs
 from .crane.params import CraneParams
 
 __all__ = ["rk4_step", "euler_step", "simulate", "simulate_hold", "hold_state"]
 
+_JOINTS = np.array([0, 2, 4, 6])
 _JOINT_RATES = np.array([1, 3, 5, 7])
+_SWAY = np.array([8, 9, 10, 11])
 
 
 def _repeat(single_step, x, substeps: int):
@@ -51,7 +53,77 @@ def euler_step(x, u, h, params: CraneParams, substeps: int = 1):
     return _repeat(lambda x: x + dt * dynamics(x, u, params), x, substeps)
 
 
-def simulate(x0, us, h, params: CraneParams, substeps: int = 1, step=rk4_step):
+def _joint_stages(q, qd, u, dt):
+    """Joints and rates at the four RK4 stages of one step, shape (4, 4) each.
+
+    The actuated joints are double integrators under a held input, so these depend on the
+    joints alone (not on the sway), and RK4 integrates them exactly.
+    """
+    qd_mid = qd + 0.5 * dt * u
+    qs = jnp.stack([q, q + 0.5 * dt * qd, q + 0.5 * dt * qd_mid, q + dt * qd_mid])
+    qds = jnp.stack([qd, qd_mid, qd_mid, qd + dt * u])
+    return qs, qds
+
+
+def _sway_rk4_step(sway, forcing, dt, params: CraneParams):
+    """One RK4 step of the sway (th5, th5', th6, th6') under the crane's forcing at the
+    step's four RK4 stages (`forcing`, shape (4, 8), see `jaxdp.crane.sway_forcing`)."""
+
+    def rhs(s, f):
+        th5dd, th6dd = sway_rhs(s, f, params)
+        return jnp.stack([s[1], th5dd, s[3], th6dd])
+
+    k1 = rhs(sway, forcing[0])
+    k2 = rhs(sway + 0.5 * dt * k1, forcing[1])
+    k3 = rhs(sway + 0.5 * dt * k2, forcing[2])
+    k4 = rhs(sway + dt * k3, forcing[3])
+    return sway + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _simulate_split(x0, us, h, params: CraneParams, substeps: int, unroll: int):
+    """RK4 rollout under held inputs, the joints and the sway integrated apart.
+
+    The same arithmetic as `rk4_step` on the full state (up to rounding): the joints are
+    advanced in closed form, and at each step the crane's forcing of eqs. 10-11 is computed
+    for all substeps and RK4 stages at once (it does not depend on the sway), leaving only
+    the 4-state sway on the sequential path.
+    """
+    dt = h / substeps
+    q0, qd0 = x0[_JOINTS], x0[_JOINT_RATES]
+    # Joints and rates at the start of every step (exact for the double integrators).
+    qd_next = qd0[None] + h * jnp.cumsum(us, axis=0)
+    qd_start = jnp.concatenate([qd0[None], qd_next[:-1]], axis=0)
+    q_next = q0[None] + jnp.cumsum(h * qd_start + 0.5 * h * h * us, axis=0)
+    q_start = jnp.concatenate([q0[None], q_next[:-1]], axis=0)
+    offsets = dt * jnp.arange(substeps, dtype=us.dtype)
+    forcing_at = jax.vmap(jax.vmap(sway_forcing, in_axes=(0, 0, None, None)),
+                          in_axes=(0, 0, None, None))
+
+    def body(sway, stage):
+        q, qd, u = stage
+        # Substep starts within the step, then their RK4 stages: (substeps, 4 stages, 4).
+        qd_sub = qd[None] + offsets[:, None] * u[None]
+        q_sub = q[None] + offsets[:, None] * qd[None] + 0.5 * offsets[:, None] ** 2 * u[None]
+        qs, qds = jax.vmap(_joint_stages, in_axes=(0, 0, None, None))(q_sub, qd_sub, u, dt)
+        forcing = forcing_at(qs, qds, u, params)  # (substeps, 4, 8)
+        if substeps == 1:
+            sway = _sway_rk4_step(sway, forcing[0], dt, params)
+        else:
+            sub = lambda s, f: (_sway_rk4_step(s, f, dt, params), None)
+            sway = jax.lax.scan(sub, sway, forcing, unroll=min(unroll, substeps))[0]
+        return sway, sway
+
+    sway0 = x0[_SWAY]
+    _, sways = jax.lax.scan(body, sway0, (q_start, qd_start, us), unroll=unroll)
+    sways = jnp.concatenate([sway0[None], sways], axis=0)
+    q_all = jnp.concatenate([q0[None], q_next], axis=0)
+    qd_all = jnp.concatenate([qd0[None], qd_next], axis=0)
+    # State order of eq. 23: (th1, th1', th2, th2', th3, th3', d4, d4', th5, th5', th6, th6').
+    joints = jnp.stack([q_all, qd_all], axis=-1).reshape(q_all.shape[0], 8)
+    return jnp.concatenate([joints, sways], axis=-1)
+
+
+def simulate(x0, us, h, params: CraneParams, substeps: int = 1, step=None, unroll: int = 1):
     """Roll the nonlinear model out under a held input sequence.
 
     Args:
@@ -60,17 +132,22 @@ def simulate(x0, us, h, params: CraneParams, substeps: int = 1, step=rk4_step):
       h: step [s], scalar, may be traced.
       params: crane parameters.
       substeps: integrator steps per input step (static).
-      step: `rk4_step` (default) or `euler_step`.
+      step: None (default): RK4, the joints and the sway integrated apart (the same
+        numbers as a `lax.scan` of `rk4_step`, up to rounding, with only the sway on the
+        sequential path); or a step function such as `rk4_step` or `euler_step`.
+      unroll: `lax.scan` unrolling (static); fewer loop trips, larger program.
 
     Returns:
       States x_0 .. x_N, shape (N + 1, 12).
     """
+    if step is None:
+        return _simulate_split(x0, us, h, params, substeps, unroll)
 
     def body(x, u):
         x_next = step(x, u, h, params, substeps)
         return x_next, x_next
 
-    _, xs = jax.lax.scan(body, x0, us)
+    _, xs = jax.lax.scan(body, x0, us, unroll=unroll)
     return jnp.concatenate([x0[None], xs], axis=0)
 
 
@@ -79,7 +156,8 @@ def hold_state(x):
     return x.at[_JOINT_RATES].set(0.0)
 
 
-def simulate_hold(x_end, duration, params: CraneParams, steps: int = 600, substeps: int = 1):
+def simulate_hold(x_end, duration, params: CraneParams, steps: int = 600, substeps: int = 1,
+                  unroll: int = 1):
     """Free sway with the crane held still at the pose of x_end, for `duration` seconds.
 
     Args:
@@ -88,9 +166,10 @@ def simulate_hold(x_end, duration, params: CraneParams, steps: int = 600, subste
       params: crane parameters.
       steps: number of output samples after tf (static).
       substeps: RK4 steps per sample.
+      unroll: `lax.scan` unrolling (static).
 
     Returns:
       States at tf + duration * (1 .. steps) / steps, shape (steps, 12).
     """
     us = jnp.zeros((steps, 4), x_end.dtype)
-    return simulate(hold_state(x_end), us, duration / steps, params, substeps)[1:]
+    return simulate(hold_state(x_end), us, duration / steps, params, substeps, unroll=unroll)[1:]

@@ -2,8 +2,10 @@
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxdp
+import jaxdp.sim
 from jaxdp.sim import euler_step, simulate, simulate_hold
 
 P = jaxdp.CraneParams()
@@ -47,3 +49,19 @@ def test_hold_keeps_crane_still_and_sway_decays():
     np.testing.assert_allclose(np.asarray(hold)[:, [0, 2, 4, 6]] - np.asarray(x_end)[[0, 2, 4, 6]], 0.0)
     amp = np.abs(hold[:, 8])
     assert amp[-100:].max() < amp[:100].max()  # the damper b5 dissipates the swing
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_split_rollout_equals_full_state_rk4(substeps):
+    """simulate's default path (joints in closed form, the sway alone on the sequential
+    path) is the same arithmetic as a scan of rk4_step on the full state."""
+    P = jaxdp.CraneParams(hinge_coupling=1.0)
+    m = jaxdp.maneuver("C")
+    x0 = jaxdp.maneuvers.initial_state(m)
+    rng = np.random.default_rng(3)
+    us = jnp.asarray(rng.standard_normal((40, 4)))
+    split = jaxdp.simulate(x0, us, 0.02, P, substeps)
+    full = jaxdp.simulate(x0, us, 0.02, P, substeps, step=jaxdp.sim.rk4_step)
+    np.testing.assert_allclose(split, full, rtol=0, atol=1e-12)
+    unrolled = jaxdp.simulate(x0, us, 0.02, P, substeps, unroll=4)
+    np.testing.assert_allclose(unrolled, split, rtol=0, atol=1e-13)

@@ -34,7 +34,7 @@ import jax.numpy as jnp
 from .kinematics import boom_tip_velocity_acceleration
 from .params import CraneParams
 
-__all__ = ["dynamics", "sway_accelerations", "split_state"]
+__all__ = ["dynamics", "sway_accelerations", "sway_forcing", "sway_rhs", "split_state"]
 
 
 def split_state(x):
@@ -44,24 +44,31 @@ def split_state(x):
     return q, qd, x[8], x[9], x[10], x[11]
 
 
-def sway_accelerations(x, u, params: CraneParams):
-    """th5'' and th6'' from eqs. 10 and 11.
+def sway_forcing(q, qd, u, params: CraneParams):
+    """What the crane imposes on the grapple in eqs. 10-11, shape (8,).
+
+    The sway equations depend on the actuated joints only through these: cos th1, sin th1,
+    th1', th1'', the boom-tip accelerations x_bt'', y_bt'', z_bt'' (second derivatives of
+    eqs. 1-3) and the boom-tip pitch rate th2' + th3' (for the physical hinge's damper).
+    Along held inputs they are known before the sway is (the joints are double
+    integrators), so `jaxdp.sim.simulate` computes them for all steps at once.
 
     Args:
-      x: state, shape (12,) (eq. 23).
-      u: joint accelerations, shape (4,) (eq. 24).
+      q, qd, u: joints, joint rates and joint accelerations, shape (4,) each.
       params: crane parameters.
-
-    Returns:
-      (th5_ddot, th6_ddot), scalars.
     """
-    p = params
-    q, qd, th5, th5d, th6, th6d = split_state(x)
-    th1d, th1dd = qd[0], u[0]
-    _, acc = boom_tip_velocity_acceleration(q, qd, u, p)
-    xdd, ydd, zdd = acc[0], acc[1], acc[2]
+    _, acc = boom_tip_velocity_acceleration(q, qd, u, params)
+    return jnp.stack(
+        [jnp.cos(q[0]), jnp.sin(q[0]), qd[0], u[0], acc[0], acc[1], acc[2], qd[1] + qd[2]]
+    )
 
-    c1, s1 = jnp.cos(q[0]), jnp.sin(q[0])
+
+def sway_rhs(sway, forcing, params: CraneParams):
+    """th5'' and th6'' from eqs. 10-11, given the sway (th5, th5', th6, th6') and the
+    crane's `sway_forcing` (shape (8,)). Returns (th5_ddot, th6_ddot), scalars."""
+    p = params
+    th5, th5d, th6, th6d = sway[0], sway[1], sway[2], sway[3]
+    c1, s1, th1d, th1dd, xdd, ydd, zdd, pitch_rate = (forcing[i] for i in range(8))
     c5, s5 = jnp.cos(th5), jnp.sin(th5)
     c6, s6 = jnp.cos(th6), jnp.sin(th6)
     l3 = p.l1 + p.l2 * c6
@@ -81,7 +88,7 @@ def sway_accelerations(x, u, params: CraneParams):
     )
     inertia5 = p.m0 * p.l0**2 + p.m * l3**2
     # The damper's angle: th5 from F_C1 (paper, coupling 0) or relative to the boom tip (1).
-    damped_rate5 = th5d - p.hinge_coupling * (qd[1] + qd[2])
+    damped_rate5 = th5d - p.hinge_coupling * pitch_rate
     th5dd = -(p.b5 * damped_rate5 + rest5) / inertia5
 
     # eq. 11, likewise.
@@ -97,6 +104,22 @@ def sway_accelerations(x, u, params: CraneParams):
     inertia6 = p.m * p.l2**2
     th6dd = -(p.b6 * th6d + rest6) / inertia6
     return th5dd, th6dd
+
+
+def sway_accelerations(x, u, params: CraneParams):
+    """th5'' and th6'' from eqs. 10 and 11.
+
+    Args:
+      x: state, shape (12,) (eq. 23).
+      u: joint accelerations, shape (4,) (eq. 24).
+      params: crane parameters.
+
+    Returns:
+      (th5_ddot, th6_ddot), scalars.
+    """
+    q, qd, th5, th5d, th6, th6d = split_state(x)
+    sway = jnp.stack([th5, th5d, th6, th6d])
+    return sway_rhs(sway, sway_forcing(q, qd, u, params), params)
 
 
 def dynamics(x, u, params: CraneParams = CraneParams()):

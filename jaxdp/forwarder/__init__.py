@@ -15,6 +15,15 @@ driven exactly along a held-input plan (`simulate_prescribed` on CPU MuJoCo,
 Importing this package does not import mujoco (nor mujoco.mjx); the functions do.
 """
 
+from .batch import SIMULATORS as SIMULATORS
+from .batch import Execution as Execution
+from .batch import ExecutionCases as ExecutionCases
+from .batch import execute as execute
+from .evaluate import SimulatedPlans as SimulatedPlans
+from .evaluate import simulate_plans as simulate_plans
+from .feedforward import COMMANDS as COMMANDS
+from .feedforward import ilc_samples as ilc_samples
+from .feedforward import servo_aware_samples as servo_aware_samples
 from .model import ACTUATED_JOINTS as ACTUATED_JOINTS
 from .model import VARIANTS as VARIANTS
 from .model import build_mjcf as build_mjcf
@@ -27,15 +36,6 @@ from .prescribed import simulate_prescribed as simulate_prescribed
 from .prescribed import simulate_prescribed_mjx as simulate_prescribed_mjx
 from .servo import ServoGains as ServoGains
 from .servo import ServoRollout as ServoRollout
+from .servo import servo_gains as servo_gains
 from .servo import servo_model as servo_model
 from .servo import simulate_servo as simulate_servo
-from .servo import servo_gains as servo_gains
-from .feedforward import COMMANDS as COMMANDS
-from .feedforward import ilc_samples as ilc_samples
-from .feedforward import servo_aware_samples as servo_aware_samples
-from .batch import SIMULATORS as SIMULATORS
-from .batch import Execution as Execution
-from .batch import ExecutionCases as ExecutionCases
-from .batch import execute as execute
-from .evaluate import SimulatedPlans as SimulatedPlans
-from .evaluate import simulate_plans as simulate_plans
