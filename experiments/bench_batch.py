@@ -58,6 +58,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--f32-cases", type=int, default=0,
                     help="also compare float32 with float64 on this many random maneuvers")
+    ap.add_argument("--f32-formulations", nargs="+", default=["riccati", "gramian"],
+                    choices=("riccati", "gramian"))
     ap.add_argument("--peak-tflops", type=float, default=None)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -132,7 +134,7 @@ def main(argv=None):
         s64 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float64)
         s32 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float32)
         f32 = {}
-        for method, form in itertools.product(args.methods, ("riccati", "gramian")):
+        for method, form in itertools.product(args.methods, args.f32_formulations):
             cfg = jaxdp.PlannerConfig(steps=args.steps_list[0], method=method,
                                       **overrides[form])
             r64 = plan_batch(s64, cfg, chunk_size=256, progress=False)
