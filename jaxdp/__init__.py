@@ -8,6 +8,9 @@ never changes JAX's configuration: enable float64 in your entry point with
 
 from .crane.dynamics import dynamics as dynamics
 from .crane.params import CraneParams as CraneParams
+from .limits import LimitReport as LimitReport
+from .limits import SafetyBounds as SafetyBounds
+from .limits import check_plan as check_plan
 from .lqr import LQProblem as LQProblem
 from .lqr import LQSolution as LQSolution
 from .lqr import rollout_lq as rollout_lq
@@ -23,5 +26,11 @@ from .planner import PlannerConfig as PlannerConfig
 from .planner import plan as plan
 from .planner import plan_quintic as plan_quintic
 from .sim import simulate as simulate
+from .tfsearch import SearchResult as SearchResult
+from .tfsearch import TFSearchSettings as TFSearchSettings
+from .tfsearch import search_tf as search_tf
+from .tfsearch import search_tf_batch as search_tf_batch
+from .tfsearch import tf_grid as tf_grid
+from .tfsearch import time_bounds as time_bounds
 
 __version__ = "0.1.0"

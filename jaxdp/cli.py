@@ -28,7 +28,10 @@ import os
 import sys
 import time
 
-__all__ = ["main", "build_parser", "format_table", "format_evaluate_table", "PlanFailed"]
+__all__ = [
+    "main", "build_parser", "format_table", "format_evaluate_table", "format_tf_search_table",
+    "PlanFailed",
+]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 _DEG = math.pi / 180.0
@@ -108,7 +111,12 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   ({quintic: [4], dp: [4]}, SI: rad.. for th1-th3, m.. for d4; see "units"),
   iterations, converged, cost, method, discretization, effort, steps, tf,
   penalty, passes, dtype, maneuver {name, q0, qf, tf, sway0, custom},
-  evaluation, jax_version, jaxdp_version, device, files.
+  evaluation, jax_version, jaxdp_version, device, files;
+  feasible (the DP plan within the actuator limits, residual sway <= --threshold,
+  sway <= --max-sway if given, goal reached), feasibility {quintic, dp,
+  violated {quintic, dp}, limit_use {velocity, acceleration} {quintic: [4], dp: [4]}
+  (peak / limit), peak_sway_deg}, limits {velocity_limit, acceleration_limit,
+  residual_sway_deg, max_sway_deg, terminal_tol} (SI; jaxdp.limits).
 
 exit codes: 0 ok, 2 bad input, 1 the plan or its simulation is not finite.
 
@@ -225,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_plan_arguments(p, "plan")
+    _add_bounds_arguments(p)
     p.set_defaults(func=_cmd_plan)
 
     from .forwarder.batch import SIMULATORS
@@ -332,7 +341,100 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument("--quiet", action="store_true", help="print no summary table")
     w.set_defaults(func=_cmd_sweep)
+    _add_tf_search_parser(sub)
     return parser
+
+
+def _add_bounds_arguments(p) -> None:
+    """--threshold and --max-sway (the sway bounds of a feasible plan, `jaxdp.limits`)."""
+    p.add_argument("--threshold", type=float, default=0.5, metavar="DEG",
+                   help="residual-sway bound of a feasible plan: max |th5|, |th6| over "
+                   "[tf, tf + 6 s] [deg], > 0 (default 0.5)")
+    p.add_argument("--max-sway", type=float, default=None, metavar="DEG",
+                   help="also bound |th5|, |th6| during the maneuver [deg], > 0 (default: no "
+                   "bound)")
+
+
+_TF_SEARCH_EPILOG = """\
+A plan is feasible when its joint rates and accelerations stay within the crane's
+limits (CraneParams.velocity_limit, acceleration_limit; assumed defaults: slew
+30 deg/s and 30 deg/s^2, lift 20 and 25, fold 25 and 30, telescope 0.8 m/s and
+1 m/s^2), its residual sway (max |th5|, |th6| over [tf, tf + 6 s], nonlinear model,
+<= 1 ms RK4) is at most --threshold, the sway during the maneuver at most --max-sway
+(if given) and the goal is reached (1e-3 rad or m). The search: Adam on log tf over an
+augmented Lagrangian of smooth surrogates from the quintic warm start, then a
+bracketing bisection on the true metrics (jaxdp.tfsearch).
+
+output (unless --no-files), in --out DIR:
+  summary.json            the JSON summary (also --json FILE, '-' = stdout)
+  results.npz             per-case arrays (tf_min, status, histories, scenarios)
+  search_progress.png     tf at each gradient step and polish probe, per maneuver
+  tf_min_vs_distance.png  minimum tf against the boom tip's start-to-goal distance
+
+JSON keys: names, tf_min [s] (one per maneuver; null if none), status (converged,
+  infeasible, iteration limit, not finite), status_code, tf_below (largest infeasible
+  tf found below tf_min), tf_warm (quintic at the limits), tf_lower, tf_upper (search
+  interval), residual_sway_deg [[th5, th6]], peak_velocity, peak_acceleration (SI, one
+  per joint), limit_use_velocity, limit_use_acceleration (peak / limit), peak_sway_deg,
+  binding (the constraint closest to its bound at tf_min), feasible, gradient_steps,
+  probes, distance_m, settings, limits, seconds, device, files.
+
+exit codes: 0 ok (also when some maneuvers are infeasible: see status), 2 bad input,
+  1 no finite plan at all.
+
+examples: jaxdp tf-search --maneuver A B C --json -
+          jaxdp tf-search --n 20 --seed 1 --method lnt --steps 100
+"""
+
+
+def _add_tf_search_parser(sub) -> None:
+    from .linearize import DISCRETIZATIONS
+    from .maneuvers import MANEUVERS
+    from .planner import METHODS, PlannerConfig
+
+    defaults = PlannerConfig()
+    t = sub.add_parser(
+        "tf-search",
+        help="find the shortest feasible maneuver time tf (actuator limits, residual sway)",
+        description="Minimum-time search: for each maneuver, the smallest tf whose DP plan "
+        "stays within the actuator limits and leaves at most --threshold deg of residual sway "
+        "(gradient-based, batched over maneuvers).",
+        epilog=_TF_SEARCH_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    which = t.add_mutually_exclusive_group(required=True)
+    which.add_argument("--maneuver", nargs="+", type=str.upper, choices=tuple(MANEUVERS),
+                       help="the paper's maneuvers (one or more of A B C)")
+    which.add_argument("--n", type=int, help="number of seeded random maneuvers, >= 1 "
+                       "(jaxdp.scenarios.random_scenarios: random initial sway and payload)")
+    t.add_argument("--seed", type=int, default=0, help="scenario seed for --n (default 0)")
+    _add_bounds_arguments(t)
+    t.add_argument("--method", default=defaults.method, choices=METHODS,
+                   help="planner method (default %(default)s)")
+    t.add_argument("--discretization", default=defaults.discretization,
+                   choices=DISCRETIZATIONS,
+                   help="linearized step model: RK4-step Jacobian (default) or Euler, eq. 35")
+    t.add_argument("--steps", type=int, default=defaults.steps,
+                   help="DP steps N (fixed; h = tf / N), >= 2 (default %(default)s)")
+    t.add_argument("--passes", type=int, default=None,
+                   help="LCSI passes or iterated's maximum iterations, >= 1 (default 4 / 8)")
+    t.add_argument("--iterations", type=int, default=None,
+                   help="maximum gradient steps, >= 0 (default 25; 0: bisection from the warm "
+                   "start only)")
+    t.add_argument("--dtype", default="float64", choices=("float64", "float32"),
+                   help="array precision (default float64)")
+    t.add_argument("--chunk-size", type=int, default=256,
+                   help="maneuvers per compiled call, >= 1 (default 256)")
+    t.add_argument("--out", metavar="DIR", default=None,
+                   help="folder for the files (default out/tf_search_<A-B-C> or "
+                   "out/tf_search_<N>_seed<SEED>)")
+    t.add_argument("--no-files", action="store_true", help="write no files (except --json FILE)")
+    t.add_argument("--json", metavar="FILE", default=None,
+                   help="also write the JSON summary to FILE; '-' writes it to stdout (the "
+                   "table then goes to stderr)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", action="store_true", help="print no table")
+    t.set_defaults(func=_cmd_tf_search)
 
 
 def _vector(text: str, flag: str, units: str) -> list[float]:
@@ -423,6 +525,30 @@ def _setup(args):
     return args.maneuver, m, params, config, sorted(custom)
 
 
+def _bounds(args):
+    """`SafetyBounds` from --threshold / --max-sway (defaults if the command has neither)."""
+    from .limits import SafetyBounds
+
+    threshold = getattr(args, "threshold", 0.5)
+    max_sway = getattr(args, "max_sway", None)
+    if not (math.isfinite(threshold) and threshold > 0):
+        raise ValueError(f"--threshold must be a finite number of degrees > 0, got {threshold!r}")
+    if max_sway is not None and not (math.isfinite(max_sway) and max_sway > 0):
+        raise ValueError(f"--max-sway must be a finite number of degrees > 0, got {max_sway!r}")
+    return SafetyBounds(residual_sway_deg=float(threshold),
+                        max_sway_deg=None if max_sway is None else float(max_sway))
+
+
+def _limits_json(params, bounds) -> dict:
+    return {
+        "velocity_limit": [float(v) for v in params.velocity_limit],
+        "acceleration_limit": [float(v) for v in params.acceleration_limit],
+        "residual_sway_deg": bounds.residual_sway_deg,
+        "max_sway_deg": bounds.max_sway_deg,
+        "terminal_tol": bounds.terminal_tol,
+    }
+
+
 # --------------------------------------------------------------------------- running
 
 _quintic_jit = None
@@ -451,12 +577,15 @@ def _finite_or_none(v):
     return v if math.isfinite(v) else None
 
 
-def _run(name, m, params, config, custom):
+def _run(name, m, params, config, custom, bounds=None):
     """Plan, evaluate both plans; return (summary dict, arrays dict). Raises PlanFailed."""
     import jax
     import numpy as np
 
     from . import __version__, planner
+    from .limits import CONSTRAINT_NAMES, SafetyBounds, limit_report
+
+    bounds = SafetyBounds() if bounds is None else bounds
     from .maneuvers import MANEUVERS
     from .metrics import default_substeps, evaluate_jit
 
@@ -485,6 +614,20 @@ def _run(name, m, params, config, custom):
             "dp": (np.asarray(getattr(md, field), np.float64) * scale).tolist(),
         }
 
+    reports = {"quintic": limit_report(mq, trq, config.steps, params, bounds),
+               "dp": limit_report(md, trd, config.steps, params, bounds)}
+    use = {k: {label: (np.asarray(r.constraints, np.float64)[sl] + 1.0).tolist()
+               for label, r in reports.items()}
+           for k, sl in (("velocity", slice(0, 4)), ("acceleration", slice(4, 8)))}
+    feasibility = {
+        "quintic": bool(reports["quintic"].feasible),
+        "dp": bool(reports["dp"].feasible),
+        "violated": {label: [n for n, g in zip(CONSTRAINT_NAMES, np.asarray(r.constraints))
+                             if not g <= 0] for label, r in reports.items()},
+        "limit_use": use,
+        "peak_sway_deg": {label: (np.asarray(r.peak_sway, np.float64) / _DEG).tolist()
+                          for label, r in reports.items()},
+    }
     residual = pair("residual_sway", 1 / _DEG)
     ratio = [
         _finite_or_none(d / q) if q > 0 else None
@@ -517,6 +660,9 @@ def _run(name, m, params, config, custom):
         "peak_acceleration": pair("peak_acceleration"),
         "terminal_joint_error": pair("terminal_joint_error"),
         "terminal_joint_rate": pair("terminal_joint_rate"),
+        "feasible": feasibility["dp"],
+        "feasibility": feasibility,
+        "limits": _limits_json(params, bounds),
         "iterations": int(p.iterations),
         "converged": bool(p.converged),
         "cost": float(np.asarray(p.cost)[-1]),
@@ -533,6 +679,9 @@ def _run(name, m, params, config, custom):
             "peak_acceleration": "rad/s^2 (th1, th2, th3), m/s^2 (d4)",
             "terminal_joint_error": "rad (th1, th2, th3), m (d4)",
             "terminal_joint_rate": "rad/s (th1, th2, th3), m/s (d4)",
+            "limits": "velocity_limit rad/s (th1-th3), m/s (d4); acceleration_limit rad/s^2, "
+            "m/s^2; residual_sway_deg, max_sway_deg deg; terminal_tol rad or m",
+            "feasibility": "limit_use: peak / limit; peak_sway_deg: max |th5|, |th6| on [0, tf]",
             "maneuver": "q0, qf: rad (th1, th2, th3), m (d4); sway0: rad, rad/s; tf: s",
             "cost": "Gamma of eq. 27 on the nonlinear rollout; terminal_state_error |x_N - x_f|",
             "seconds": "wall time; plan_seconds = second call of the jitted planner",
@@ -645,6 +794,8 @@ def format_table(summary: dict) -> str:
     lines.append(
         f"DP: {passes}; cost {s['cost']:.4g}, terminal state error {s['terminal_state_error']:.3g}"
     )
+    if "feasibility" in s:
+        lines.extend(_feasibility_lines(s))
     lines.append(
         f"time: plan {s['plan_seconds']:.4f} s (jitted, second call); first call "
         f"{s['first_call_seconds']:.2f} s (compile ~{s['compile_seconds']:.2f} s)"
@@ -655,6 +806,23 @@ def format_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _feasibility_lines(s: dict) -> list[str]:
+    f, lim = s["feasibility"], s["limits"]
+    bound = f"residual sway <= {lim['residual_sway_deg']:g} deg"
+    if lim["max_sway_deg"] is not None:
+        bound += f", sway <= {lim['max_sway_deg']:g} deg"
+    lines = []
+    for label in ("dp", "quintic"):
+        v = f["violated"][label]
+        state = "feasible" if f[label] else "NOT feasible (" + ", ".join(v) + ")"
+        vel, acc = f["limit_use"]["velocity"][label], f["limit_use"]["acceleration"][label]
+        jv, ja = max(range(4), key=vel.__getitem__), max(range(4), key=acc.__getitem__)
+        lines.append(f"limits, {label}: {state}; largest use: velocity {100 * vel[jv]:.0f} % "
+                     f"({_JOINTS[jv]}), acceleration {100 * acc[ja]:.0f} % ({_JOINTS[ja]})")
+    lines[0] += f" [{bound}]"
+    return lines
+
+
 def _error(message: str) -> None:
     print(f"jaxdp: error: {message}", file=sys.stderr)
 
@@ -662,11 +830,12 @@ def _error(message: str) -> None:
 def _cmd_plan(args) -> int:
     try:
         name, m, params, config, custom = _setup(args)
+        bounds = _bounds(args)
     except ValueError as e:
         _error(str(e))
         return EXIT_USAGE
     try:
-        summary, arrays = _run(name, m, params, config, custom)
+        summary, arrays = _run(name, m, params, config, custom, bounds)
     except PlanFailed as e:
         _error(str(e))
         return EXIT_FAILED
@@ -680,7 +849,9 @@ def _cmd_plan(args) -> int:
 def _cmd_evaluate(args) -> int:
     try:
         if not (math.isfinite(args.bandwidth) and args.bandwidth > 0):
-            raise ValueError(f"--bandwidth must be a finite number of Hz > 0, got {args.bandwidth!r}")
+            raise ValueError(
+                f"--bandwidth must be a finite number of Hz > 0, got {args.bandwidth!r}"
+            )
         if args.payload is not None and not (math.isfinite(args.payload) and args.payload > 0):
             raise ValueError(f"--payload must be a finite mass in kg > 0, got {args.payload!r}")
         name, m, params, config, custom = _setup(args)
@@ -756,7 +927,9 @@ def _write_sim_files(outdir: str, m, summary: dict, arrays: dict, run) -> dict:
     files = {}
     for i, label in enumerate(run.labels):
         path = os.path.join(outdir, "command.csv" if label == "dp" else f"command_{label}.csv")
-        write_command_csv(path, CommandedTrajectory(run.samples_t, run.samples_q[i], run.samples_qd[i]))
+        write_command_csv(
+            path, CommandedTrajectory(run.samples_t, run.samples_q[i], run.samples_qd[i])
+        )
         files["command_csv" if label == "dp" else f"command_{label}_csv"] = path
     npz = os.path.join(outdir, "simulation.npz")
     np.savez(
@@ -925,6 +1098,199 @@ def format_sweep_table(s: dict) -> str:
         + (f", resumed at chunk {s['resumed_from_chunk']}" if s["resumed_from_chunk"] else "")
     )
     files = [v for v in s.get("files", {}).values() if v and v != "-"]
+    if files:
+        lines.append("wrote: " + ", ".join(files))
+    return "\n".join(lines)
+
+
+def _tf_search_setup(args):
+    """Validate tf-search's options; return (names, scenarios, config, settings, outdir)."""
+    if args.n is not None and args.n < 1:
+        raise ValueError(f"--n must be an integer >= 1, got {args.n}")
+    if args.steps < 2:
+        raise ValueError(f"--steps must be an integer >= 2, got {args.steps}")
+    if args.passes is not None and args.passes < 1:
+        raise ValueError(f"--passes must be an integer >= 1, got {args.passes}")
+    if args.iterations is not None and args.iterations < 0:
+        raise ValueError(f"--iterations must be an integer >= 0, got {args.iterations}")
+    if args.chunk_size < 1:
+        raise ValueError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
+    if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
+    if args.json is not None and args.json != "-" and os.path.isdir(args.json):
+        raise ValueError(f"--json must be a file name or '-', got the folder {args.json!r}")
+    bounds = _bounds(args)
+
+    import jax
+
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+
+    from .planner import PlannerConfig
+    from .scenarios import Scenarios, random_scenarios, stack_maneuvers
+    from .tfsearch import TFSearchSettings
+
+    dtype = jnp.float64 if args.dtype == "float64" else jnp.float32
+    config = PlannerConfig(steps=args.steps, method=args.method, passes=args.passes,
+                           discretization=args.discretization).validate()
+    settings = TFSearchSettings(bounds=bounds)
+    if args.iterations is not None:
+        settings = settings._replace(iterations=args.iterations)
+    settings = settings.validate()
+    if args.maneuver is not None:
+        from .crane.params import CraneParams
+        from .maneuvers import maneuver
+
+        names = list(dict.fromkeys(args.maneuver))
+        m = stack_maneuvers([maneuver(k, dtype=dtype) for k in names])
+        scen = Scenarios(m, jnp.full((len(names),), CraneParams().m, dtype))
+        outdir = args.out or os.path.join("out", "tf_search_" + "-".join(names))
+    else:
+        scen = random_scenarios(args.n, seed=args.seed, dtype=dtype)
+        names = [f"{i}" for i in range(args.n)]
+        outdir = args.out or os.path.join("out", f"tf_search_{args.n}_seed{args.seed}")
+    return names, scen, config, settings, outdir
+
+
+def _cmd_tf_search(args) -> int:
+    try:
+        names, scen, config, settings, outdir = _tf_search_setup(args)
+    except ValueError as e:
+        _error(str(e))
+        return EXIT_USAGE
+    import jax
+    import numpy as np
+
+    from . import __version__, tfsearch
+    from .crane.params import CraneParams
+    from .limits import CONSTRAINT_NAMES
+
+    params = CraneParams()
+    log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if not args.quiet else None
+    if log:
+        log(f"jaxdp tf-search: {len(names)} maneuver{'s' if len(names) != 1 else ''}, method "
+            f"{config.method}, N = {config.steps} (compiling on the first chunk) ...")
+    t0 = time.perf_counter()
+    try:
+        r = tfsearch.search_tf_batch(scen, config, settings, params, chunk_size=args.chunk_size,
+                                     progress=not args.no_progress)
+    except ValueError as e:
+        _error(str(e))
+        return EXIT_USAGE
+    seconds = time.perf_counter() - t0
+    distance = tfsearch.tip_distance(scen.maneuver, params)
+    rep = r.report
+    fl = lambda a: [_finite_or_none(float(v)) for v in np.asarray(a, np.float64).reshape(-1)]
+    rows = lambda a, scale=1.0: [fl(np.asarray(v, np.float64) * scale) for v in a]
+    cons = np.asarray(rep.constraints, np.float64)
+    binding = [CONSTRAINT_NAMES[int(np.nanargmax(c))] if np.isfinite(c).any() else None
+               for c in cons]
+    codes = np.asarray(r.status).astype(int)
+    dev = jax.devices()[0]
+    summary = {
+        "command": "tf-search",
+        "n": len(names),
+        "names": names,
+        "tf_min": fl(r.tf_min),
+        "status": [tfsearch.STATUS[int(c)] for c in codes],
+        "status_code": codes.tolist(),
+        "tf_below": fl(r.tf_below),
+        "tf_warm": fl(r.bounds.quintic),
+        "tf_lower": fl(r.bounds.lower),
+        "tf_upper": fl(r.bounds.upper),
+        "residual_sway_deg": rows(rep.residual_sway, 1 / _DEG),
+        "peak_velocity": rows(rep.peak_velocity),
+        "peak_acceleration": rows(rep.peak_acceleration),
+        "limit_use_velocity": rows(cons[:, :4] + 1.0),
+        "limit_use_acceleration": rows(cons[:, 4:8] + 1.0),
+        "peak_sway_deg": rows(rep.peak_sway, 1 / _DEG),
+        "binding": binding,
+        "feasible": [bool(v) for v in np.asarray(rep.feasible)],
+        "gradient_steps": np.asarray(r.gradient_steps).astype(int).tolist(),
+        "probes": np.asarray(r.probes).astype(int).tolist(),
+        "distance_m": fl(distance),
+        "counts": {v: int(np.sum(codes == k)) for k, v in tfsearch.STATUS.items()},
+        "method": config.method,
+        "discretization": config.discretization,
+        "steps": config.steps,
+        "passes": config.passes,
+        "dtype": args.dtype,
+        "seed": args.seed if args.n is not None else None,
+        "settings": {k: (v._asdict() if hasattr(v, "_asdict") else v)
+                     for k, v in settings._asdict().items()},
+        "limits": _limits_json(params, settings.bounds),
+        "seconds": seconds,
+        "units": {"tf": "s", "peak_velocity": "rad/s (th1-th3), m/s (d4)",
+                  "peak_acceleration": "rad/s^2 (th1-th3), m/s^2 (d4)",
+                  "limit_use": "peak / limit", "distance_m": "boom-tip start-to-goal distance, m",
+                  "seconds": "wall time of the search, compilation included"},
+        "jax_version": jax.__version__,
+        "jaxdp_version": __version__,
+        "device": dev.platform if dev.device_kind == dev.platform
+        else f"{dev.platform} ({dev.device_kind})",
+        "files": {},
+    }
+    if not args.no_files:
+        os.makedirs(outdir, exist_ok=True)
+        files = {"summary": os.path.join(outdir, "summary.json"),
+                 "npz": os.path.join(outdir, "results.npz"),
+                 "progress_png": os.path.join(outdir, "search_progress.png"),
+                 "distance_png": os.path.join(outdir, "tf_min_vs_distance.png")}
+        m = scen.maneuver
+        np.savez(files["npz"], names=np.asarray(names), tf_min=r.tf_min, status=r.status,
+                 tf_below=r.tf_below, tf_history=r.tf_history, phase_history=r.phase_history,
+                 violation_history=r.violation_history, smooth_history=r.smooth_history,
+                 residual_sway=rep.residual_sway, peak_velocity=rep.peak_velocity,
+                 peak_acceleration=rep.peak_acceleration, constraints=rep.constraints,
+                 tf_warm=r.bounds.quintic, distance=distance, q0=np.asarray(m.q0),
+                 qf=np.asarray(m.qf), sway0=np.asarray(m.sway0),
+                 payload_mass=np.asarray(scen.payload_mass))
+        labels = names if len(names) <= 12 else None
+        tfsearch.plot_progress(r, files["progress_png"], labels=labels)
+        tfsearch.plot_tf_min(r, distance, files["distance_png"], labels=labels)
+        summary["files"] = files
+    if np.all(codes == 3):
+        _error("no finite plan was found for any maneuver; try another --method or --steps")
+        args.no_files = True
+        _emit(args, summary, format_tf_search_table)
+        return EXIT_FAILED
+    return _emit(args, summary, format_tf_search_table)
+
+
+def format_tf_search_table(s: dict) -> str:
+    """The human-readable table of a ``tf-search`` summary."""
+    lim = s["limits"]
+    vl, al = lim["velocity_limit"], lim["acceleration_limit"]
+    show = lambda v, a: "/".join(f"{x / _DEG:g}" for x in v[:3]) + f"/{v[3]:g}" + a
+    bound = f"residual sway <= {lim['residual_sway_deg']:g} deg"
+    if lim["max_sway_deg"] is not None:
+        bound += f", sway <= {lim['max_sway_deg']:g} deg"
+    lines = [
+        f"jaxdp tf-search: {s['n']} maneuver{'s' if s['n'] != 1 else ''}, method {s['method']} "
+        f"(N = {s['steps']}), {bound}; limits v {show(vl, ' deg/s, m/s')}, "
+        f"a {show(al, ' deg/s^2, m/s^2')} (th1/th2/th3/d4)",
+        f"{'case':<6}{'tf_min [s]':>11}{'warm [s]':>10}  {'status':<16}{'binding':<20}"
+        f"{'residual th5/th6 [deg]':>24}{'max v use':>11}{'max a use':>11}",
+    ]
+    fmt = lambda v, spec: "-" if v is None else format(v, spec)
+    shown = range(min(s["n"], 50))
+    for i in shown:
+        res = s["residual_sway_deg"][i]
+        vu = [v for v in s["limit_use_velocity"][i] if v is not None]
+        au = [v for v in s["limit_use_acceleration"][i] if v is not None]
+        lines.append(
+            f"{s['names'][i]:<6}{fmt(s['tf_min'][i], '.4f'):>11}{fmt(s['tf_warm'][i], '.3f'):>10}"
+            f"  {s['status'][i]:<16}{(s['binding'][i] or '-'):<20}"
+            f"{fmt(res[0], '.3g') + ' / ' + fmt(res[1], '.3g'):>24}"
+            f"{(f'{100 * max(vu):.1f} %' if vu else '-'):>11}"
+            f"{(f'{100 * max(au):.1f} %' if au else '-'):>11}"
+        )
+    if s["n"] > len(shown):
+        lines.append(f"... ({s['n'] - len(shown)} more in the JSON)")
+    counts = ", ".join(f"{k}: {v}" for k, v in s["counts"].items() if v)
+    lines.append(f"status: {counts}; {s['seconds']:.2f} s (compilation included) on {s['device']}")
+    files = [v for v in s["files"].values() if v and v != "-"]
     if files:
         lines.append("wrote: " + ", ".join(files))
     return "\n".join(lines)

@@ -3,7 +3,9 @@
 DH constants come from the table of Fig. 1 of the seed paper, grapple constants
 from its Table I. Joint ranges are not in the paper: they are assumptions for a
 crane of this size (see `CraneParams`), chosen to contain the paper's maneuvers
-A, B and C (Table II) with margin.
+A, B and C (Table II) with margin. Actuator limits (joint velocity and acceleration
+bounds of the hydraulics) are not in the paper either: they are assumptions too, chosen
+for a forwarder crane of this size (see `CraneParams`).
 
 `CraneParams` is a NamedTuple, hence a pytree: every field can be traced, and a
 batch of cranes (one payload mass per maneuver, say) is made with `jax.vmap`
@@ -34,7 +36,7 @@ INPUT_NAMES = ("th1_ddot", "th2_ddot", "th3_ddot", "d4_ddot")
 
 
 class CraneParams(NamedTuple):
-    """Crane geometry (Fig. 1), grapple properties (Table I) and joint ranges.
+    """Crane geometry (Fig. 1), grapple properties (Table I), joint ranges and actuator limits.
 
     Units are SI: metres, kilograms, radians, seconds. All fields are pytree
     leaves and may be traced or batched.
@@ -56,6 +58,18 @@ class CraneParams(NamedTuple):
       joint_lower, joint_upper: ranges of (th1 [rad], th2 [rad], th3 [rad],
         d4 [m]). Assumptions, not from the paper: slew +-180 deg, lift -45..85
         deg, fold -160..60 deg, telescope 0..2.5 m extension beyond d4cte.
+      velocity_limit: bound on |joint rate| of (th1 [rad/s], th2 [rad/s], th3 [rad/s],
+        d4 [m/s]). Assumptions for a Tigercat 1075C-sized forwarder crane (the paper
+        gives none): slew 30 deg/s, lift 20 deg/s, fold 25 deg/s, telescope 0.8 m/s
+        (hydraulic flow limits of a crane of about 10 m reach).
+      acceleration_limit: bound on |joint acceleration| (the plan's held inputs u, eq. 24)
+        of (th1, th2, th3 [rad/s^2], d4 [m/s^2]). Assumptions: slew 30 deg/s^2, lift
+        25 deg/s^2, fold 30 deg/s^2, telescope 1 m/s^2 (full speed reached in about
+        0.8-1 s, the valve ramps and boom loads of such a crane). The paper's maneuvers
+        A, B and C at tf = 3.5 s with the default (iterated) DP plan use at most 82 % of
+        the velocity and 72 % of the acceleration limits (`jaxdp.limits`).
+      Both limits are only reported and searched against (`jaxdp.limits`,
+      `jaxdp.tfsearch`); the planner itself does not enforce them.
     """
 
     d1: float = 1.43
@@ -74,3 +88,5 @@ class CraneParams(NamedTuple):
     hinge_coupling: float = 0.0
     joint_lower: tuple = (-180.0 * _DEG, -45.0 * _DEG, -160.0 * _DEG, 0.0)
     joint_upper: tuple = (180.0 * _DEG, 85.0 * _DEG, 60.0 * _DEG, 2.5)
+    velocity_limit: tuple = (30.0 * _DEG, 20.0 * _DEG, 25.0 * _DEG, 0.8)
+    acceleration_limit: tuple = (30.0 * _DEG, 25.0 * _DEG, 30.0 * _DEG, 1.0)

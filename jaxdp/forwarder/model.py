@@ -139,7 +139,7 @@ def build_mjcf(
             f"stepped freely), got variant={variant!r}"
         )
     p = {
-        k: float(v) for k, v in params._asdict().items() if k not in ("joint_lower", "joint_upper")
+        k: float(v) for k, v in params._asdict().items() if not isinstance(v, (tuple, list))
     }
     x, z = (1, 0, 0), (0, 0, 1)
     half = math.pi / 2

@@ -1,0 +1,307 @@
+"""Actuator limits and sway bounds: peaks, smooth peaks and the feasibility of a plan.
+
+A plan (held joint accelerations u_0 .. u_{N-1}, h = tf / N) is **feasible** when, on the
+nonlinear model (`jaxdp.metrics.evaluate`, the plan re-simulated with RK4 substeps):
+
+* |qd_j(t)| <= vmax_j on [0, tf] for each joint j (`CraneParams.velocity_limit`); under held
+  inputs qd is piecewise linear, so its maximum over the grid points is the maximum over t;
+* |u_j| <= amax_j (`CraneParams.acceleration_limit`; u is eq. 24's input, piecewise constant);
+* residual sway, max |th5| and max |th6| over [tf, tf + 6 s] (the paper's measure, crane held
+  still after tf) <= `SafetyBounds.residual_sway_deg` (default 0.5 deg);
+* optionally, the sway during the maneuver, max |th5| and |th6| over [0, tf] (sampled at the
+  plan's grid points), <= `SafetyBounds.max_sway_deg` (default None: no bound);
+* the goal is reached: |q_j(tf) - qf_j| <= `SafetyBounds.terminal_tol` (rad or m);
+* every value is finite.
+
+Each condition is a normalized constraint g = value / bound - 1 (feasible: g <= 0), in the
+fixed order `CONSTRAINT_NAMES` (13 entries; a disabled sway bound gives g = -1). `violation`
+is max g (inf when not finite), so a plan is feasible iff violation <= 0.
+
+The maxima are not differentiable where the maximizing sample changes. `soft_abs_max` is a
+log-sum-exp surrogate with a one-sided, bounded bias (max |v| <= soft <= max |v| + T log(2 n));
+`smooth_constraints` builds the same 13 constraints from it, on the planner's own rollout and a
+coarser hold simulation, for gradient-based search (`jaxdp.tfsearch`). Feasibility is always
+judged with the true maxima (`limit_report`, `check_plan`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .crane.params import JOINT_NAMES, CraneParams
+from .maneuvers import Maneuver
+from .metrics import HOLD_TIME, Metrics, Trajectory, evaluate
+from .sim import simulate_hold
+
+__all__ = [
+    "SafetyBounds",
+    "LimitReport",
+    "CONSTRAINT_NAMES",
+    "plan_peaks",
+    "soft_abs_max",
+    "constraint_vector",
+    "limit_report",
+    "check_plan",
+    "smooth_constraints",
+    "limits_array",
+]
+
+_DEG = math.pi / 180.0
+_Q = np.array([0, 2, 4, 6])
+_QD = np.array([1, 3, 5, 7])
+_SWAY = np.array([8, 10])
+
+#: Order of the normalized constraints (value / bound - 1 <= 0).
+CONSTRAINT_NAMES = (
+    tuple(f"velocity {j}" for j in JOINT_NAMES)
+    + tuple(f"acceleration {j}" for j in JOINT_NAMES)
+    + ("residual sway th5", "residual sway th6", "sway th5", "sway th6", "terminal error")
+)
+
+
+class SafetyBounds(NamedTuple):
+    """Sway and goal bounds of a feasible plan (static, hashable; the actuator limits are in
+    `CraneParams`).
+
+    Attributes:
+      residual_sway_deg: bound on max |th5| and max |th6| over [tf, tf + 6 s] [deg], > 0.
+      max_sway_deg: bound on |th5| and |th6| during the maneuver [deg], > 0, or None (no
+        bound).
+      terminal_tol: bound on |q_j(tf) - qf_j| [rad for th1-th3, m for d4], > 0.
+    """
+
+    residual_sway_deg: float = 0.5
+    max_sway_deg: float | None = None
+    terminal_tol: float = 1e-3
+
+    def validate(self) -> SafetyBounds:
+        """Raise ValueError naming the field if a bound is not a finite number > 0."""
+        for name in ("residual_sway_deg", "max_sway_deg", "terminal_tol"):
+            v = getattr(self, name)
+            if v is None and name == "max_sway_deg":
+                continue
+            if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        return self
+
+
+class LimitReport(NamedTuple):
+    """Peaks of a plan and whether it is feasible (SI units, radians; leading batch axes if
+    vmapped).
+
+    Attributes:
+      peak_velocity: max |joint rate| over [0, tf], per joint, shape (4,).
+      peak_acceleration: max |joint acceleration|, shape (4,).
+      residual_sway: max |th5|, |th6| over [tf, tf + 6 s], shape (2,).
+      peak_sway: max |th5|, |th6| over [0, tf] (at the plan's grid points), shape (2,).
+      terminal_joint_error: |q(tf) - qf|, shape (4,).
+      constraints: normalized constraints (value / bound - 1), shape (13,), `CONSTRAINT_NAMES`.
+      violation: max of `constraints` (inf if not finite), shape ().
+      within_limits: velocity and acceleration limits hold, shape () bool.
+      feasible: violation <= 0 (every bound holds and the values are finite), shape () bool.
+      finite: the simulation stayed finite, shape () bool.
+    """
+
+    peak_velocity: jnp.ndarray
+    peak_acceleration: jnp.ndarray
+    residual_sway: jnp.ndarray
+    peak_sway: jnp.ndarray
+    terminal_joint_error: jnp.ndarray
+    constraints: jnp.ndarray
+    violation: jnp.ndarray
+    within_limits: jnp.ndarray
+    feasible: jnp.ndarray
+    finite: jnp.ndarray
+
+
+def limits_array(params: CraneParams, dtype=None):
+    """(velocity_limit, acceleration_limit) as arrays of shape (4,) (traceable)."""
+    v = jnp.stack([jnp.asarray(x, dtype) for x in params.velocity_limit])
+    a = jnp.stack([jnp.asarray(x, dtype) for x in params.acceleration_limit])
+    return v, a
+
+
+def plan_peaks(xs, us):
+    """Exact peak |joint rate| and |joint acceleration| of held inputs and their rollout.
+
+    Args:
+      xs: rollout (for instance `Plan.xs`), shape (N + 1, 12).
+      us: held joint accelerations (`Plan.us`), shape (N, 4).
+
+    Returns:
+      (peak_velocity, peak_acceleration), each shape (4,). Under held inputs the joint rates
+      are linear within a step, so these are the maxima over [0, tf].
+    """
+    return jnp.max(jnp.abs(xs[:, _QD]), axis=0), jnp.max(jnp.abs(us), axis=0)
+
+
+def soft_abs_max(v, temperature, axis=0):
+    """Smooth surrogate of max |v| along `axis`: T log sum_i (exp(v_i / T) + exp(-v_i / T)).
+
+    It is smooth everywhere (also at v = 0) and biased upwards by a bounded amount:
+    max |v| <= soft_abs_max(v) <= max |v| + T log(2 n), n the number of entries; for samples
+    of a smooth peak the bias is about T log(number of samples within ~T of the peak). Scale
+    v first (jaxdp divides by the bound, so T is a fraction of it).
+
+    Args:
+      v: values, any shape.
+      temperature: T > 0 (scalar).
+      axis: the axis reduced.
+    """
+    both = jnp.concatenate([v, -v], axis=axis) / temperature
+    return temperature * jax.scipy.special.logsumexp(both, axis=axis)
+
+
+def constraint_vector(
+    peak_velocity,
+    peak_acceleration,
+    residual_sway,
+    peak_sway,
+    terminal_joint_error,
+    params: CraneParams,
+    bounds: SafetyBounds,
+):
+    """The normalized constraints value / bound - 1, shape (13,) (`CONSTRAINT_NAMES`).
+
+    `terminal_joint_error` may be shape (4,) (reduced by max) or a scalar already reduced
+    (normalized by `bounds.terminal_tol` either way). A disabled sway bound gives -1.
+    """
+    dtype = jnp.result_type(peak_velocity)
+    vmax, amax = limits_array(params, dtype)
+    thr = bounds.residual_sway_deg * _DEG
+    if bounds.max_sway_deg is None:
+        sway = -jnp.ones(2, dtype)
+    else:
+        sway = peak_sway / (bounds.max_sway_deg * _DEG) - 1.0
+    term = jnp.max(jnp.atleast_1d(terminal_joint_error)) / bounds.terminal_tol - 1.0
+    return jnp.concatenate([
+        peak_velocity / vmax - 1.0,
+        peak_acceleration / amax - 1.0,
+        residual_sway / thr - 1.0,
+        sway,
+        term[None],
+    ])  # fmt: skip
+
+
+def _report(peaks_v, peaks_a, residual, peak_sway, term_err, finite, params, bounds):
+    g = constraint_vector(peaks_v, peaks_a, residual, peak_sway, term_err, params, bounds)
+    finite = finite & jnp.all(jnp.isfinite(g))
+    violation = jnp.where(finite, jnp.max(g), jnp.inf)
+    within = finite & jnp.all(g[:8] <= 0.0)
+    return LimitReport(
+        peak_velocity=peaks_v,
+        peak_acceleration=peaks_a,
+        residual_sway=residual,
+        peak_sway=peak_sway,
+        terminal_joint_error=term_err,
+        constraints=g,
+        violation=violation,
+        within_limits=within,
+        feasible=violation <= 0.0,
+        finite=finite,
+    )
+
+
+def limit_report(
+    metrics: Metrics,
+    trajectory: Trajectory,
+    steps: int,
+    params: CraneParams = CraneParams(),
+    bounds: SafetyBounds = SafetyBounds(),
+) -> LimitReport:
+    """Feasibility of a plan from its evaluation (`jaxdp.metrics.evaluate`).
+
+    Args:
+      metrics, trajectory: `evaluate(us, maneuver, params, substeps)`'s outputs.
+      steps: the plan's N (the first N + 1 trajectory samples are the maneuver's grid).
+      params: the crane (its velocity and acceleration limits are used).
+      bounds: sway and goal bounds.
+
+    Returns:
+      `LimitReport`.
+    """
+    peak_sway = jnp.max(jnp.abs(trajectory.x[: steps + 1][:, _SWAY]), axis=0)
+    return _report(metrics.peak_velocity, metrics.peak_acceleration, metrics.residual_sway,
+                   peak_sway, metrics.terminal_joint_error, metrics.finite, params, bounds)
+
+
+@functools.partial(jax.jit, static_argnames=("bounds", "substeps"))
+def check_plan(
+    us,
+    maneuver: Maneuver,
+    params: CraneParams = CraneParams(),
+    bounds: SafetyBounds = SafetyBounds(),
+    substeps: int = 10,
+) -> LimitReport:
+    """Re-simulate held inputs on the nonlinear model and report peaks and feasibility.
+
+    Args:
+      us: held joint accelerations (`Plan.us`), shape (N, 4).
+      maneuver: the maneuver (its tf sets h = tf / N).
+      params: the crane (dynamics and limits).
+      bounds: sway and goal bounds (static).
+      substeps: RK4 substeps per plan step (static); `default_substeps(tf, N)` gives a step
+        of at most 1 ms, the library's evaluation standard.
+
+    Returns:
+      `LimitReport` (jitted; vmappable).
+
+    >>> import jaxdp
+    >>> from jaxdp.limits import check_plan
+    >>> m = jaxdp.maneuver("B")
+    >>> p = jaxdp.plan(m, config=jaxdp.PlannerConfig(steps=50, method="lnt"))
+    >>> bool(check_plan(p.us, m, substeps=70).within_limits)
+    True
+    """
+    metrics, trajectory = evaluate(us, maneuver, params, substeps=substeps)
+    return limit_report(metrics, trajectory, us.shape[0], params, bounds)
+
+
+def smooth_constraints(
+    xs,
+    us,
+    maneuver: Maneuver,
+    params: CraneParams,
+    bounds: SafetyBounds,
+    temperature: float = 0.003,
+    hold_steps: int = 300,
+):
+    """Smooth surrogate of `limit_report(...).constraints`, for gradients, shape (13,).
+
+    Built from the planner's own rollout (`Plan.xs`, `Plan.us`; RK4 on the plan grid, exact for
+    the joints) and a hold simulation from xs[-1] with `hold_steps` samples of 6 s / hold_steps
+    (one RK4 step each; 20 ms by default, against the true measure's 5 ms in two substeps).
+    Every maximum is `soft_abs_max` of the values divided by their bound, with temperature
+    `temperature` (a fraction of the bound), so each surrogate is at least the sampled
+    constraint and at most temperature * log(2 n) above it.
+
+    Args:
+      xs: rollout, shape (N + 1, 12); us: held accelerations, shape (N, 4).
+      maneuver: the maneuver (goal qf); params: the crane; bounds: the bounds (static).
+      temperature: soft-max temperature T > 0 (static or traced).
+      hold_steps: samples of the 6 s hold (static).
+    """
+    dtype = xs.dtype
+    vmax, amax = limits_array(params, dtype)
+    smax = lambda v: soft_abs_max(v, temperature, axis=0)
+    thr = bounds.residual_sway_deg * _DEG
+    hold = simulate_hold(xs[-1], HOLD_TIME, params, hold_steps, 1)
+    window = jnp.concatenate([xs[-1:, _SWAY], hold[:, _SWAY]], axis=0)
+    if bounds.max_sway_deg is None:
+        sway = -jnp.ones(2, dtype)
+    else:
+        sway = smax(xs[:, _SWAY] / (bounds.max_sway_deg * _DEG)) - 1.0
+    term = smax((xs[-1, _Q] - maneuver.qf) / bounds.terminal_tol)
+    return jnp.concatenate([
+        smax(xs[:, _QD] / vmax[None, :]) - 1.0,
+        smax(us / amax[None, :]) - 1.0,
+        smax(window / thr) - 1.0,
+        sway,
+        (term - 1.0)[None],
+    ])  # fmt: skip

@@ -1,0 +1,241 @@
+"""The minimum-tf search (`jaxdp.tfsearch`) and the ``jaxdp tf-search`` command.
+
+Compilations dominate the time on a CPU, so the tests share a few: LNT and iterated at
+N = 40 (one forward-mode compilation each), one batched search of A, B, C (reused by the
+status and CLI tests) and one grid.
+"""
+
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdp
+from jaxdp import cli
+from jaxdp import tfsearch as T
+from jaxdp.scenarios import Scenarios, stack_maneuvers
+
+P = jaxdp.CraneParams()
+DEG = math.pi / 180
+N = 40
+# The Euler linearization (eq. 35) compiles in half the time of the RK4 step's Jacobians
+# (the chain nominal, linearization, DP, rollout is the same); the search runs LNT on it at
+# N = 200 (h = 17 ms), where LNT's plans are good enough to have a boundary for A and B.
+LNT_EULER = jaxdp.PlannerConfig(steps=N, method="lnt", discretization="euler").validate()
+ITER_EULER = jaxdp.PlannerConfig(steps=N, method="iterated", discretization="euler",
+                                 passes=3).validate()
+SEARCH_STEPS = 200
+LNT = jaxdp.PlannerConfig(steps=SEARCH_STEPS, method="lnt", discretization="euler").validate()
+SETTINGS = T.TFSearchSettings()
+ABC = Scenarios(stack_maneuvers("ABC"), jnp.full((3,), 495.0))
+
+
+@pytest.fixture(scope="module")
+def search():
+    return T.search_tf_batch(ABC, LNT, SETTINGS, P, progress=False)
+
+
+def test_time_bounds_against_a_hand_computation():
+    m = jaxdp.maneuver("B")  # th1 +45 deg, th2 -20 deg, th3 +20 deg, d4 +1 m
+    d = np.array([45 * DEG, 20 * DEG, 20 * DEG, 1.0])
+    v = np.array([30 * DEG, 20 * DEG, 25 * DEG, 0.8])
+    a = np.array([30 * DEG, 25 * DEG, 30 * DEG, 1.0])
+    quintic = max(np.max(1.875 * d / v), np.max(np.sqrt(5.773502691896258 * d / a)))
+    # the slew's acceleration binds: sqrt(5.7735 * 45 / 30) = 2.943 s (its speed: 2.8125 s)
+    assert quintic == pytest.approx(math.sqrt(10 / math.sqrt(3) * 45 / 30))
+    # bang-bang: the slew (45 deg > 30^2 / 30 deg) and lift (20 > 20^2 / 25) reach their speed
+    # limits (D / v + v / a), fold (20 < 25^2 / 30) does not (2 sqrt(D / a)), telescope does
+    bang = max(45 / 30 + 30 / 30, 20 / 20 + 20 / 25, 2 * math.sqrt(20 / 30), 1.0 / 0.8 + 0.8)
+    assert bang == pytest.approx(2.5)
+    tb = T.time_bounds(m, P, SETTINGS)
+    assert float(tb.quintic) == pytest.approx(quintic, rel=1e-12)
+    assert float(tb.bang_bang) == pytest.approx(bang, rel=1e-12)
+    assert float(tb.lower) == pytest.approx(bang) and float(tb.upper) == pytest.approx(
+        SETTINGS.upper_factor * quintic)
+    # batched, and the quintic at its bound just meets the binding limit
+    tbs = T.time_bounds(ABC.maneuver, P, SETTINGS)
+    assert tbs.quintic.shape == (3,) and float(tbs.quintic[1]) == pytest.approx(quintic)
+    from jaxdp.nominal import quintic_peaks
+
+    pv, pa = quintic_peaks(m.q0, m.qf, tb.quintic)
+    use = max(np.max(np.asarray(pv) / v), np.max(np.asarray(pa) / a))
+    assert use == pytest.approx(1.0, rel=1e-12)
+
+
+@pytest.mark.skipif(not os.environ.get("JAXDP_SLOW_TESTS"),
+                    reason="compiles for ~40 s on 2 CPU cores; set JAXDP_SLOW_TESTS=1")
+def test_grad_wrt_tf_matches_central_differences_and_does_not_retrace():
+    """jax.grad (reverse mode) with respect to tf of a functional of all 13 smooth
+    constraints (peaks, residual sway, terminal error) through the LNT planner (nominal,
+    linearization, DP, rollout) against central differences in float64; several tf values
+    trace the jitted function once. (Reverse mode through the planner alone is also tested,
+    within the suite's time, by tests/test_planner.py; the search itself uses forward mode,
+    tested below.)"""
+    m = jaxdp.maneuver("C")
+    w = jnp.linspace(0.5, 1.5, 13)
+    traces = []
+
+    @jax.jit
+    def value_and_grad(tf):
+        traces.append(1)  # runs only while tracing
+        f = lambda t: jnp.sum(w * T.smooth_tf_constraints(t, m, P, LNT_EULER, SETTINGS)[0])
+        return jax.value_and_grad(f)(tf)
+
+    tf, eps = jnp.array(3.3), 1e-5
+    _, g = value_and_grad(tf)
+    fd = (value_and_grad(tf + eps)[0] - value_and_grad(tf - eps)[0]) / (2 * eps)
+    assert np.isfinite(float(g)) and abs(float(g)) > 1.0
+    np.testing.assert_allclose(g, fd, rtol=1e-6)
+    for t in (2.9, 3.7, 4.4, 5.0):
+        value_and_grad(jnp.array(t))
+    assert len(traces) == 1
+
+
+@pytest.mark.parametrize("config", [LNT_EULER, ITER_EULER], ids=["lnt", "iterated"])
+def test_forward_slopes_match_central_differences_and_do_not_retrace(config):
+    """The search's derivatives: forward mode (`constraint_slopes`, d g / d log tf of all 13
+    smooth constraints at once: peaks, residual sway, terminal error) through nominal,
+    linearization, DP and rollout (the iterated planner unrolled), against central
+    differences in float64 per constraint; several tf values trace the jitted function
+    once."""
+    m = jaxdp.maneuver("C")
+    traces = []
+
+    @jax.jit
+    def slopes(s):
+        traces.append(1)  # runs only while tracing
+        return T.constraint_slopes(s, m, P, config, SETTINGS)
+
+    s, eps = jnp.log(3.3), 1e-5
+    g, dg = (np.asarray(v) for v in slopes(s))
+    fd = (np.asarray(slopes(s + eps)[0]) - np.asarray(slopes(s - eps)[0])) / (2 * eps)
+    assert np.min(np.abs(dg[:10])) > 1e-3  # every peak and the residual sway move with tf
+    np.testing.assert_allclose(dg, fd, rtol=2e-5, atol=1e-9)  # (terminal: ~1e-5, noise 4e-10)
+    np.testing.assert_array_equal(dg[10:12], 0.0)  # the sway bound is off: constant -1
+    for tf in (2.9, 3.7, 4.4, 5.0):
+        slopes(jnp.log(tf))
+    assert len(traces) == 1
+
+
+def test_search_finds_the_feasibility_boundary(search):
+    r = search
+    assert r.tf_min.shape == (3,) and list(r.status) == [0, 0, 1]
+    ok = np.array([True, True, False])
+    assert np.all(r.report.feasible[ok])
+    # an infeasible tf lies within rtol below tf_min (the bracket closed)
+    assert np.all(r.tf_below[ok] > 0)
+    assert np.all(r.tf_min[ok] / r.tf_below[ok] - 1 <= SETTINGS.rtol * (1 + 1e-9))
+    # LNT's residual sway binds (its linearization error grows at short tf) ...
+    assert set(np.argmax(r.report.constraints[ok], axis=1).tolist()) <= {8, 9}
+    assert np.all(r.tf_min[ok] > 3.5) and np.all(r.tf_min[ok] < 6.0)
+    # ... and on C (starting with Table III's sway) it stays above 0.5 deg up to the upper end
+    # of the interval, 2.5 times the quintic's time at the limits
+    assert np.isnan(r.tf_min[2]) and r.tf_below[2] == pytest.approx(r.bounds.upper[2])
+    # cheap: a handful of plans
+    assert np.all(r.gradient_steps[ok] + r.probes[ok] <= 12)
+    # the brute-force grid agrees: infeasible just below the bracket, feasible at tf_min and
+    # on points above it
+    offsets = np.array([-0.02, -0.005, -0.0015, 0.0, 0.0015, 0.005, 0.02])
+    tfs = r.tf_min[ok, None] * (1 + offsets)[None, :]
+    tfs[:, 2] = r.tf_below[ok] * (1 - 1e-9)
+    grid = T.tf_grid(ABC.take(np.arange(2)), tfs, LNT, SETTINGS.bounds, P, progress=False)
+    np.testing.assert_array_equal(grid.feasible[:, 3:], True)
+    np.testing.assert_array_equal(grid.feasible[:, 2], False)
+    np.testing.assert_allclose(grid.tf_min_connected, r.tf_min[ok], rtol=1e-12)
+    # (the grid simulates with its own <= 1 ms substeps: the same numbers to ~1e-11)
+    np.testing.assert_allclose(grid.violation[:, 3], r.report.violation[ok], atol=1e-9)
+    # a case's result does not depend on its batch neighbours (vmap = loop)
+    perm = T.search_tf_batch(ABC.take(np.array([2, 0, 1])), LNT, SETTINGS, P, progress=False)
+    np.testing.assert_allclose(perm.tf_min, r.tf_min[[2, 0, 1]], rtol=1e-10)
+    np.testing.assert_array_equal(perm.status, r.status[[2, 0, 1]])
+
+
+def test_status_codes_on_contrived_cases(search):
+    # a lift rate limit no plan can meet: the warm start (and the interval) hits the top of
+    # tf_range, and every probe there is infeasible
+    # (the compiled batch search of the fixture is reused: params are traced)
+    sub = T.eval_substeps(float(np.max(search.bounds.upper)), SEARCH_STEPS)
+    cases = jax.tree.map(np.asarray, ABC)  # the types search_tf_batch passes: no recompile
+    slow = P._replace(velocity_limit=(P.velocity_limit[0], 1e-4, *P.velocity_limit[2:]))
+    r = T._search_chunk(cases.maneuver, cases.payload_mass, slow, LNT, SETTINGS, sub)
+    assert list(np.asarray(r.status)) == [1, 1, 1] and np.all(np.isnan(r.tf_min))
+    np.testing.assert_allclose(r.bounds.upper, SETTINGS.tf_range[1])
+    # a NaN start (validation bypassed, as under jit): not finite; its neighbours unharmed
+    bad = cases.maneuver._replace(q0=cases.maneuver.q0.copy())
+    bad.q0[1, 0] = np.nan
+    out = T._search_chunk(bad, cases.payload_mass, P, LNT, SETTINGS, sub)
+    assert list(np.asarray(out.status)) == [0, 3, 1]
+    assert float(out.tf_min[0]) == pytest.approx(float(search.tf_min[0]), rel=1e-10)
+    with pytest.raises(ValueError, match="q0"):
+        T.search_tf_batch(Scenarios(bad, ABC.payload_mass), LNT, SETTINGS, P, progress=False)
+    with pytest.raises(ValueError, match="rtol"):
+        T.TFSearchSettings(rtol=0.0).validate()
+    # the status rule: found and closed, found only, infeasible at the top, not finite
+    assert list(T.STATUS) == [0, 1, 2, 3]
+
+
+def test_grid_minimum_definitions():
+    tf = np.array([[1.0, 1.1, 1.2, 1.3, 1.4], [1.0, 1.1, 1.2, 1.3, 1.4],
+                   [1.0, 1.1, 1.2, 1.3, 1.4]])
+    feasible = np.array([[0, 1, 0, 1, 1], [0, 0, 0, 0, 0], [1, 1, 1, 1, 1]], bool)
+    tf_min, conn, index = T.grid_minimum(tf, feasible)
+    np.testing.assert_allclose(tf_min, [1.1, np.nan, 1.0])
+    np.testing.assert_allclose(conn, [1.3, np.nan, 1.0])
+    np.testing.assert_array_equal(index, [1, -1, 0])
+    grid = T.default_grid(ABC, P, SETTINGS, spacing=0.01)
+    tb = T.time_bounds(ABC.maneuver, P, SETTINGS)
+    np.testing.assert_allclose(grid[:, 0], tb.lower) and np.testing.assert_allclose(
+        grid[:, -1], tb.upper)
+    assert np.max(grid[:, 1:] / grid[:, :-1]) <= 1.01 + 1e-12
+
+
+def test_cli_tf_search_json_and_files(search, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = cli.main(["tf-search", "--maneuver", "A", "B", "C", "--method", "lnt",
+                   "--discretization", "euler", "--steps", str(SEARCH_STEPS), "--json", "-",
+                   "--out", str(out), "--no-progress"])
+    assert rc == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["names"] == ["A", "B", "C"]
+    assert s["status"] == ["converged", "converged", "infeasible"]
+    np.testing.assert_allclose(s["tf_min"][:2], search.tf_min[:2], rtol=1e-12)
+    assert s["tf_min"][2] is None
+    for key in ("residual_sway_deg", "peak_velocity", "peak_acceleration", "binding",
+                "tf_warm", "feasible", "distance_m", "limits", "settings"):
+        assert len(s[key]) == 3 or key in ("limits", "settings"), key
+    assert all(len(v) == 4 for v in s["peak_velocity"][:2]) and s["feasible"] == [True, True,
+                                                                                  False]
+    for kind in ("summary", "npz", "progress_png", "distance_png"):
+        assert os.path.isfile(s["files"][kind]), kind
+    with open(s["files"]["progress_png"], "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    for argv, flag in ((["--threshold", "0"], "--threshold"), (["--threshold", "nan"],
+                       "--threshold"), (["--max-sway", "-1"], "--max-sway")):
+        assert cli.main(["tf-search", "--maneuver", "A", *argv]) == 2
+        assert flag in capsys.readouterr().err
+    assert cli.main(["tf-search", "--n", "0"]) == 2
+    assert "--n" in capsys.readouterr().err
+
+
+def test_cli_plan_reports_feasibility(tmp_path, capsys):
+    # (the same compilations as test_limits.py's plans: B at 3.5 s, LNT, N = 40)
+    argv = ["plan", "--maneuver", "B", "--method", "lnt", "--steps", str(N), "--json", "-",
+            "--no-files", "--quiet"]
+    assert cli.main(argv) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["feasible"] is True and s["feasibility"]["violated"]["dp"] == []
+    # the quintic's slew at 1.875 * 45 / 3.5 deg/s of its 30 deg/s limit
+    assert s["feasibility"]["limit_use"]["velocity"]["quintic"][0] == pytest.approx(
+        1.875 * 45 / 3.5 / 30, rel=1e-9)
+    assert len(s["peak_velocity"]["dp"]) == 4 and s["limits"]["residual_sway_deg"] == 0.5
+    # LNT leaves about 0.49 deg: infeasible below that threshold (and the quintic's 9 deg)
+    assert cli.main(argv + ["--threshold", "0.4"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["feasible"] is False and s["feasibility"]["violated"]["dp"] == [
+        "residual sway th5", "residual sway th6"] and s["feasibility"]["quintic"] is False
+    assert cli.main(["plan", "--maneuver", "B", "--threshold", "-1"]) == 2
+    assert "--threshold" in capsys.readouterr().err
