@@ -76,14 +76,14 @@ def main(argv=None):
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}", flush=True)
     m64, params64 = jaxdp.maneuver("A"), jaxdp.CraneParams()
     lq_rows, plan_rows = [], []
+    cast = lambda tree, dtype: jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
     print("\nLQ solve alone (maneuver A about its quintic), ms per solve\n"
           "| dtype | N | riccati scan | riccati unrolled | gramian scan | gramian parallel "
           "| max rel. diff to the float64 gramian (rs, ru, gs, gp) |\n"
           "|---|---|---|---|---|---|---|", flush=True)
     for dtype_name in args.dtype:
         dtype = jnp.dtype(dtype_name)
-        cast = lambda tree: jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
-        m, params = cast(m64), cast(params64)
+        m, params = cast((m64, params64), dtype)
         for N in args.steps_list:
             cfg = PlannerConfig(steps=N, method="lnt").validate()
             h, x0, ubar, xbar = jax.jit(lambda m_: _nominal(m_, params, cfg))(m)
@@ -128,8 +128,7 @@ def main(argv=None):
           "|---|---|---|---|---|---|", flush=True)
     for dtype_name in args.dtype:
         dtype = jnp.dtype(dtype_name)
-        cast = lambda tree: jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
-        m, params = cast(m64), cast(params64)
+        m, params = cast((m64, params64), dtype)
         mass = jnp.asarray(params64.m, dtype)
         for solver in ("riccati", "gramian"):
             cfg = PlannerConfig(steps=args.plan_steps, method="lnt", solver=solver).validate()

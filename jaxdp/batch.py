@@ -182,7 +182,7 @@ def plan_batch(
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     params_dev = jax.device_put(params, replicated)
     parts = []
-    bar = _progress(n_chunks - start_chunk, progress, chunk)
+    bar = progress_bar(n_chunks - start_chunk, progress, f"planning ({chunk} cases a chunk)")
     for c in range(start_chunk, n_chunks):
         lo, hi = c * chunk, min((c + 1) * chunk, b)
         index = np.concatenate([np.arange(lo, hi), np.full(chunk - (hi - lo), lo)])
@@ -269,10 +269,10 @@ class _NoBar:
         pass
 
 
-def _progress(total, enabled, chunk):
+def progress_bar(total: int, enabled: bool, desc: str):
+    """A tqdm bar over `total` host-side chunks on stderr, or a silent stand-in."""
     if not enabled or total <= 0:
         return _NoBar()
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, unit="chunk", desc=f"planning ({chunk} cases a chunk)",
-                file=sys.stderr, dynamic_ncols=True)
+    return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr, dynamic_ncols=True)

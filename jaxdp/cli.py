@@ -463,6 +463,14 @@ def _check_joints(q_si: list[float], flag: str, params) -> None:
             )
 
 
+def _check_output_paths(args) -> None:
+    """--out must be a folder (or absent) and --json a file name or '-'. Raises ValueError."""
+    if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
+    if args.json is not None and args.json != "-" and os.path.isdir(args.json):
+        raise ValueError(f"--json must be a file name or '-', got the folder {args.json!r}")
+
+
 def _setup(args):
     """Validate the options; return (name, maneuver, params, config, custom). Raises ValueError."""
     if not math.isfinite(args.tf) or args.tf <= 0:
@@ -475,10 +483,7 @@ def _setup(args):
         raise ValueError(f"--passes must be an integer >= 1, got {args.passes}")
     if args.substeps < 1:
         raise ValueError(f"--substeps must be an integer >= 1, got {args.substeps}")
-    if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
-    if args.json is not None and args.json != "-" and os.path.isdir(args.json):
-        raise ValueError(f"--json must be a file name or '-', got the folder {args.json!r}")
+    _check_output_paths(args)
 
     from .crane.params import CraneParams
 
@@ -1115,10 +1120,7 @@ def _tf_search_setup(args):
         raise ValueError(f"--iterations must be an integer >= 0, got {args.iterations}")
     if args.chunk_size < 1:
         raise ValueError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
-    if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise ValueError(f"--out must be a folder, got the file {args.out!r}")
-    if args.json is not None and args.json != "-" and os.path.isdir(args.json):
-        raise ValueError(f"--json must be a file name or '-', got the folder {args.json!r}")
+    _check_output_paths(args)
     bounds = _bounds(args)
 
     import jax

@@ -64,13 +64,13 @@ from __future__ import annotations
 
 import functools
 import math
-import sys
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .batch import progress_bar
 from .crane.params import CraneParams
 from .limits import (
     CONSTRAINT_NAMES,
@@ -642,19 +642,11 @@ def _chunks(b, chunk_size):
     return chunk, -(-b // chunk)
 
 
-def _progress(total, enabled, desc):
-    if not enabled or total <= 0:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr, dynamic_ncols=True)
-
-
 def _run_chunks(fn, scenarios: Scenarios, chunk_size, progress, desc):
     """Call fn(maneuver chunk, mass chunk) on padded chunks; concatenate NumPy outputs."""
     b = scenarios.size
     chunk, n_chunks = _chunks(b, chunk_size)
-    bar = _progress(n_chunks, progress, desc)
+    bar = progress_bar(n_chunks, progress, desc)
     parts = []
     for c in range(n_chunks):
         lo, hi = c * chunk, min((c + 1) * chunk, b)
@@ -664,10 +656,8 @@ def _run_chunks(fn, scenarios: Scenarios, chunk_size, progress, desc):
         sc = jax.tree.map(np.asarray, scenarios.take(index))
         out = fn(sc.maneuver, sc.payload_mass)
         parts.append(jax.tree.map(lambda v: np.asarray(v)[: hi - lo], out))
-        if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+        bar.update(1)
+    bar.close()
     return jax.tree.map(lambda *v: np.concatenate(v), *parts)
 
 
