@@ -293,7 +293,10 @@ def summarize(res: dict, ref: str) -> dict:
     if ref not in res:
         ref = next(iter(res))
     g0, s0 = res[ref]["gamma"], res[ref]["sway"]
-    best = np.min(np.stack([r["gamma"] for r in res.values()]), axis=0)
+    best = np.full(max(r["gamma"].shape[0] for r in res.values()), np.inf)
+    for r in res.values():  # the best Gamma of each case over the solvers that planned it
+        k = r["gamma"].shape[0]
+        best[:k] = np.minimum(best[:k], r["gamma"])
     for name, r in res.items():
         k = r["gamma"].shape[0]
         rel = (r["gamma"] - g0[:k]) / g0[:k]
@@ -429,6 +432,7 @@ def main(a=ARGS):
                 for key in z.files:
                     solver, what = key.split("/")
                     plans.setdefault(solver, {})[what] = z[key]
+            save(a, machines, rows, checks, kkt_default, t_start, codes, cases)
             if not a.no_check and plans:
                 res = agreement(plans, a.steps, a)
                 cases[dname] = {k: {f: v[f] for f in ("gamma", "sway", "iterations", "stopped")}
