@@ -32,10 +32,16 @@ Solvers (`--solvers`):
   rollout must reproduce its states; its own default, kkt_tol, leaves Gamma up to 30x off): its
   cost may rise while the defects close, which the cost-decrease test takes for convergence.
 
+Also accepted: ``jaxdp-<method>-<solver>`` (PlannerConfig.solver, e.g. jaxdp-iterated-riccati,
+the DP recursion instead of the default Gramian solve) and ``dlqr-*-fwd`` (diffilqrax given
+forward-mode dynamics Jacobians, `lin_dyn=jax.jacfwd(...)`, as jaxdp takes them; its default is
+jax.jacrev).
+
 diffilqrax is tuned once, as its docstring suggests: `alpha_init` 2 (`--alpha-init`), so the
 first step the line search tries is the full Newton step (its default, 1, tries half a step
 first and takes about 6x the iterations here). `--max-iter` (default 30) caps its iterations,
-`--passes` jaxdp-iterated's (default 8, the library's).
+`--passes` jaxdp-iterated's (default 8, the library's). Matmuls run at "highest" precision for
+both (jaxdp.plan sets it itself; on NVIDIA GPUs float32 would otherwise be TF32).
 
 Measured, per solver, batch (`--batch`) and dtype (`--dtype`, one child process each: float64
 cannot be switched off and on again in one process): compile seconds (lower + compile, apart)
@@ -75,7 +81,8 @@ import time
 
 SOLVERS = ("jaxdp-iterated", "jaxdp-lnt", "dlqr-seq", "dlqr-par", "dlqr-par-ms")
 # also accepted: jaxdp-<method>-<solver>, e.g. jaxdp-iterated-riccati (PlannerConfig.solver)
-EXTRA = ("jaxdp-iterated-riccati", "jaxdp-lnt-riccati", "jaxdp-iterated-gramian")
+EXTRA = ("jaxdp-iterated-riccati", "jaxdp-lnt-riccati", "jaxdp-iterated-gramian",
+         "dlqr-seq-fwd", "dlqr-par-fwd", "dlqr-par-ms-fwd")  # -fwd: jacfwd dynamics Jacobians
 
 
 def parse_args(argv=None):
@@ -156,7 +163,7 @@ def scenarios(n: int, kind: str, seed: int, dtype):
 # --- the problem as diffilqrax sees it -----------------------------------------------------
 
 
-def make_system(steps: int, penalty: float) -> System:
+def make_system(steps: int, penalty: float, forward: bool = False) -> System:
     """eq. 27 and the RK4 model in diffilqrax's form; theta = (params, r, x_f, h) per maneuver."""
 
     def cost(t, x, u, theta):
@@ -173,7 +180,10 @@ def make_system(steps: int, penalty: float) -> System:
         params, _, _, h = theta
         return rk4_step(x, u, h, params)
 
-    return System(cost, costf, dynamics, ModelDims(n=12, m=4, horizon=steps, dt=0.0))
+    # diffilqrax's default dynamics Jacobians are jax.jacrev; jaxdp's are forward mode
+    lin_dyn = jax.jacfwd(dynamics, argnums=(1, 2)) if forward else None
+    return System(cost, costf, dynamics, ModelDims(n=12, m=4, horizon=steps, dt=0.0),
+                  lin_dyn=lin_dyn)
 
 
 def dlqr_one(m, mass, params, system, solver: str, steps: int, a):
@@ -185,6 +195,7 @@ def dlqr_one(m, mass, params, system, solver: str, steps: int, a):
     iparams = iLQRParams(x0=x0, theta=(p, r, goal_state(m).astype(x0.dtype), h))
     common = dict(max_iter=a.max_iter, alpha_init=a.alpha_init, kkt_tol=a.kkt_tol,
                   return_info=True)
+    solver = solver.removesuffix("-fwd")
     if solver == "dlqr-seq":
         out = ilqr_solver(system, iparams, r, **common)
     else:
@@ -216,7 +227,7 @@ def batched_fn(solver: str, steps: int, a):
         cfg = jaxdp_config(solver, steps, a)
         one = lambda m, mass, params: jaxdp_one(m, mass, params, cfg)
     else:
-        system = make_system(steps, jaxdp.PlannerConfig().penalty)
+        system = make_system(steps, jaxdp.PlannerConfig().penalty, solver.endswith("-fwd"))
         one = lambda m, mass, params: dlqr_one(m, mass, params, system, solver, steps, a)
     return jax.jit(jax.vmap(one, in_axes=(0, 0, None))), params
 
@@ -351,7 +362,7 @@ def run_dtype(a, dname: str, prefix: str):
     C.log(f"{dname}: device {info['device']}, jax {jax.__version__}, "
           f"diffilqrax {diffilqrax.__version__}, kkt_tol {a.kkt_tol:g}")
     if (info["backend"] == "cpu" and jax.__version_info__ < (0, 11)
-            and {"dlqr-par", "dlqr-par-ms"} & set(a.solvers)):
+            and any(s.startswith("dlqr-par") for s in a.solvers)):
         C.log("warning: dlqr-par/dlqr-par-ms can deadlock on the CPU with jaxlib < 0.11 "
               "(see the docstring)")
     rows, plans, too_slow = [], {}, set()
