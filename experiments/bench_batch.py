@@ -87,9 +87,18 @@ def main(argv=None):
     print("| method | formulation | N | batch | compile s | call s | plans/s | peak memory MB "
           "| GFLOP/call | fraction of peak |\n|---|---|---|---|---|---|---|---|---|---|",
           flush=True)
-    overrides = {"riccati": dict(solver="riccati"), "gramian": {},
-                 "gramian-parallel": dict(parallel=True),
-                 "gramian-unroll": dict(unroll=args.unroll), "gramian-coarse": {}}
+    gram = dict(solver="gramian")
+    overrides = {"riccati": dict(solver="riccati"), "gramian": gram,
+                 "gramian-parallel": dict(gram, parallel=True),
+                 "gramian-unroll": dict(gram, unroll=args.unroll), "gramian-coarse": gram}
+
+    def save(f32=None):  # after every row: a run stopped at its time limit keeps what it measured
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(dict(device=f"{dev.platform} ({dev.device_kind})", jax=jax.__version__,
+                               dtype=args.dtype, peak_tflops=peak, rows=rows, float32=f32,
+                               cpu_count=os.cpu_count()), f, indent=1)
+
     for method, steps, b, form in itertools.product(args.methods, args.steps_list,
                                                    args.batches, args.formulations):
         if method == "iterated" and b > (args.max_batch_iterated or b):
@@ -129,6 +138,7 @@ def main(argv=None):
         print(f"| {method} | {form} | {steps} | {b} | {compile_s:.1f} | {call:.4g} "
               f"| {b / call:.4g} "
               f"| {mem:.0f} | {flops / 1e9:.3g} | {frac:.2e} |", flush=True)
+        save()
     f32 = None
     if args.f32_cases:
         s64 = random_scenarios(args.f32_cases, seed=7, dtype=jnp.float64)
@@ -152,11 +162,8 @@ def main(argv=None):
                 residual_diff_deg_median=q(np.median),
             )
             print(f"float32 vs float64, {method} {form}: {f32[f'{method} {form}']}", flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(dict(device=f"{dev.platform} ({dev.device_kind})", jax=jax.__version__,
-                           dtype=args.dtype, peak_tflops=peak, rows=rows, float32=f32,
-                           cpu_count=os.cpu_count()), f, indent=1)
+            save(f32)
+    save(f32)
 
 
 if __name__ == "__main__":

@@ -76,6 +76,13 @@ def main(argv=None):
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}", flush=True)
     m64, params64 = jaxdp.maneuver("A"), jaxdp.CraneParams()
     lq_rows, plan_rows = [], []
+    def save():  # after every row: a run stopped at its time limit keeps what it measured
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(dict(device=f"{dev.platform} ({dev.device_kind})", jax=jax.__version__,
+                               cpu_count=os.cpu_count(), lq=lq_rows, plan=plan_rows), f,
+                          indent=1)
+
     cast = lambda tree, dtype: jax.tree.map(lambda v: jnp.asarray(v, dtype), tree)
     print("\nLQ solve alone (maneuver A about its quintic), ms per solve\n"
           "| dtype | N | riccati scan | riccati unrolled | gramian scan | gramian parallel "
@@ -122,6 +129,7 @@ def main(argv=None):
             cells = " | ".join(f"{row[k]['ms']:.3g}" for k in fns)
             dtxt = ", ".join(f"{v:.1e}" for v in diffs.values())
             print(f"| {dtype_name} | {N} | {cells} | {dtxt} |", flush=True)
+            save()
 
     print(f"\nComplete LNT plan at N = {args.plan_steps} (maneuver A), ms per plan\n"
           "| dtype | solver | check | ms | first call s | ratio dp/quintic |\n"
@@ -141,10 +149,7 @@ def main(argv=None):
                                       ms=med * 1e3, first_call_s=first, ratio=ratio))
                 print(f"| {dtype_name} | {solver} | {check} | {med * 1e3:.3g} | {first:.2f} "
                       f"| {ratio:.3g} |", flush=True)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(dict(device=f"{dev.platform} ({dev.device_kind})", jax=jax.__version__,
-                           cpu_count=os.cpu_count(), lq=lq_rows, plan=plan_rows), f, indent=1)
+                save()
 
 
 if __name__ == "__main__":

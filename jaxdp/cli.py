@@ -37,6 +37,9 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 _DEG = math.pi / 180.0
 _JOINTS = ("th1", "th2", "th3", "d4")
 _HOLD_TIME = 6.0  # s; jaxdp.metrics.HOLD_TIME, the paper's residual window
+_SOLVER_HELP = ("LQ solve per pass: riccati (the DP of eqs. 19-22; iLQR line search) or gramian "
+                "(closed form, exact in float32); default riccati for iterated, gramian for "
+                "lnt and lcsi")
 
 
 class PlanFailed(RuntimeError):
@@ -128,7 +131,7 @@ def _add_plan_arguments(p, command: str) -> None:
     """The options `plan` and `evaluate` share (maneuver, planner, output)."""
     from .linearize import DISCRETIZATIONS
     from .maneuvers import MANEUVERS
-    from .planner import EFFORTS, METHODS, PlannerConfig
+    from .planner import EFFORTS, METHODS, SOLVERS, PlannerConfig
 
     defaults = PlannerConfig()
     p.add_argument(
@@ -173,6 +176,7 @@ def _add_plan_arguments(p, command: str) -> None:
         default=None,
         help="LCSI passes (default 4) or iterated's maximum iterations (default 8), >= 1",
     )
+    p.add_argument("--solver", default=None, choices=SOLVERS, help=_SOLVER_HELP)
     p.add_argument(
         "--substeps",
         type=int,
@@ -237,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plan)
 
     from .forwarder.batch import SIMULATORS
-    from .planner import METHODS, PlannerConfig
+    from .planner import METHODS, SOLVERS, PlannerConfig
 
     defaults = PlannerConfig()
     e = sub.add_parser(
@@ -316,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="LCSI passes or iterated's maximum iterations (default 4 / 8); under vmap "
                    "every case runs all of them, and on random maneuvers 8 leave ~7 %% flagged "
                    "'not converged' (their plans reach ~1e-6 of the quintic), 16 about 1 %%")
+    w.add_argument("--solver", default=None, choices=SOLVERS, help=_SOLVER_HELP)
     w.add_argument("--dtype", default="float64", choices=("float64", "float32"),
                    help="array precision (default float64)")
     w.add_argument("--chunk-size", type=int, default=1024,
@@ -388,9 +393,11 @@ examples: jaxdp tf-search --maneuver A B C --json -
 
 
 def _add_tf_search_parser(sub) -> None:
+    from .forwarder.batch import SIMULATORS
+    from .forwarder.feedforward import COMMANDS
     from .linearize import DISCRETIZATIONS
     from .maneuvers import MANEUVERS
-    from .planner import METHODS, PlannerConfig
+    from .planner import METHODS, SOLVERS, PlannerConfig
 
     defaults = PlannerConfig()
     t = sub.add_parser(
@@ -418,6 +425,7 @@ def _add_tf_search_parser(sub) -> None:
                    help="DP steps N (fixed; h = tf / N), >= 2 (default %(default)s)")
     t.add_argument("--passes", type=int, default=None,
                    help="LCSI passes or iterated's maximum iterations, >= 1 (default 4 / 8)")
+    t.add_argument("--solver", default=None, choices=SOLVERS, help=_SOLVER_HELP)
     t.add_argument("--iterations", type=int, default=None,
                    help="maximum gradient steps, >= 0 (default 25; 0: bisection from the warm "
                    "start only)")
@@ -425,6 +433,15 @@ def _add_tf_search_parser(sub) -> None:
                    help="array precision (default float64)")
     t.add_argument("--chunk-size", type=int, default=256,
                    help="maneuvers per compiled call, >= 1 (default 256)")
+    t.add_argument("--evaluate", default=None, choices=SIMULATORS,
+                   help="also execute each minimum-time plan and its quintic (same tf) in the "
+                   "simulator on 60 Hz servo commands: mujoco (C, CPU) or mjx (GPU)")
+    t.add_argument("--hinge", default=None, choices=("paper", "physical"),
+                   help="damping model planned on: paper (eq. 10) or physical (the simulator's "
+                   "hinge, hinge_coupling = 1); default physical with --evaluate, else paper")
+    t.add_argument("--command", default="servo-aware", choices=COMMANDS,
+                   help="with --evaluate: the 60 Hz command (default servo-aware: corrected for "
+                   "the servos' lag; plain: the planned positions and rates)")
     t.add_argument("--out", metavar="DIR", default=None,
                    help="folder for the files (default out/tf_search_<A-B-C> or "
                    "out/tf_search_<N>_seed<SEED>)")
@@ -526,6 +543,7 @@ def _setup(args):
         effort=args.effort,
         passes=args.passes,
         substeps=args.substeps,
+        solver=args.solver,
     ).validate()
     return args.maneuver, m, params, config, sorted(custom)
 
@@ -1063,7 +1081,7 @@ def _cmd_sweep(args) -> int:
         n=args.n, seed=args.seed, method=args.method, steps=args.steps, dtype=args.dtype,
         chunk_size=args.chunk_size, tf_range=tuple(args.tf_range), sway_deg=args.sway_deg,
         sway_rate_deg_s=args.sway_rate, payload_kg=tuple(args.payload), hinge=args.hinge,
-        evaluate=args.evaluate, passes=args.passes,
+        evaluate=args.evaluate, passes=args.passes, solver=args.solver,
     )
     out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
     log = (lambda *a: print(*a, file=sys.stderr))
@@ -1135,7 +1153,7 @@ def _tf_search_setup(args):
 
     dtype = jnp.float64 if args.dtype == "float64" else jnp.float32
     config = PlannerConfig(steps=args.steps, method=args.method, passes=args.passes,
-                           discretization=args.discretization).validate()
+                           discretization=args.discretization, solver=args.solver).validate()
     settings = TFSearchSettings(bounds=bounds)
     if args.iterations is not None:
         settings = settings._replace(iterations=args.iterations)
@@ -1168,7 +1186,8 @@ def _cmd_tf_search(args) -> int:
     from .crane.params import CraneParams
     from .limits import CONSTRAINT_NAMES
 
-    params = CraneParams()
+    hinge = args.hinge or ("physical" if args.evaluate else "paper")
+    params = CraneParams(hinge_coupling=1.0 if hinge == "physical" else 0.0)
     log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if not args.quiet else None
     if log:
         log(f"jaxdp tf-search: {len(names)} maneuver{'s' if len(names) != 1 else ''}, method "
@@ -1214,9 +1233,11 @@ def _cmd_tf_search(args) -> int:
         "distance_m": fl(distance),
         "counts": {v: int(np.sum(codes == k)) for k, v in tfsearch.STATUS.items()},
         "method": config.method,
+        "solver": config.solver,
         "discretization": config.discretization,
         "steps": config.steps,
         "passes": config.passes,
+        "hinge": hinge,
         "dtype": args.dtype,
         "seed": args.seed if args.n is not None else None,
         "settings": {k: (v._asdict() if hasattr(v, "_asdict") else v)
@@ -1233,6 +1254,26 @@ def _cmd_tf_search(args) -> int:
         else f"{dev.platform} ({dev.device_kind})",
         "files": {},
     }
+    sim = None
+    if args.evaluate:
+        if log:
+            log(f"executing the minimum-time plans and their quintics in {args.evaluate} ...")
+        t1 = time.perf_counter()
+        sim = tfsearch.simulate_tf_min(scen, r, config, params, sim=args.evaluate,
+                                       command=args.command, chunk_size=args.chunk_size,
+                                       progress=not args.no_progress)
+        summary.update(
+            sim=args.evaluate,
+            sim_command=args.command,
+            sim_residual_sway_deg=rows(sim["sim_residual_sway"], 1 / _DEG),
+            sim_quintic_residual_sway_deg=rows(sim["sim_quintic_residual_sway"], 1 / _DEG),
+            sim_ratio=rows(sim["sim_ratio"]),
+            sim_diverged=[bool(v) for v in sim["sim_diverged"]],
+            sim_within_threshold=[
+                bool(ok) and bool(np.max(v) <= np.radians(settings.bounds.residual_sway_deg))
+                for ok, v in zip(sim["simulated"], sim["sim_residual_sway"])],
+            sim_seconds=time.perf_counter() - t1,
+        )
     if not args.no_files:
         os.makedirs(outdir, exist_ok=True)
         files = {"summary": os.path.join(outdir, "summary.json"),
@@ -1247,7 +1288,8 @@ def _cmd_tf_search(args) -> int:
                  peak_acceleration=rep.peak_acceleration, constraints=rep.constraints,
                  tf_warm=r.bounds.quintic, distance=distance, q0=np.asarray(m.q0),
                  qf=np.asarray(m.qf), sway0=np.asarray(m.sway0),
-                 payload_mass=np.asarray(scen.payload_mass))
+                 payload_mass=np.asarray(scen.payload_mass),
+                 **({k: v for k, v in sim.items()} if sim else {}))
         labels = names if len(names) <= 12 else None
         tfsearch.plot_progress(r, files["progress_png"], labels=labels)
         tfsearch.plot_tf_min(r, distance, files["distance_png"], labels=labels)
@@ -1270,7 +1312,8 @@ def format_tf_search_table(s: dict) -> str:
         bound += f", sway <= {lim['max_sway_deg']:g} deg"
     lines = [
         f"jaxdp tf-search: {s['n']} maneuver{'s' if s['n'] != 1 else ''}, method {s['method']} "
-        f"(N = {s['steps']}), {bound}; limits v {show(vl, ' deg/s, m/s')}, "
+        f"(N = {s['steps']}, {s.get('hinge', 'paper')} hinge), {bound}; "
+        f"limits v {show(vl, ' deg/s, m/s')}, "
         f"a {show(al, ' deg/s^2, m/s^2')} (th1/th2/th3/d4)",
         f"{'case':<6}{'tf_min [s]':>11}{'warm [s]':>10}  {'status':<16}{'binding':<20}"
         f"{'residual th5/th6 [deg]':>24}{'max v use':>11}{'max a use':>11}",
@@ -1290,6 +1333,19 @@ def format_tf_search_table(s: dict) -> str:
         )
     if s["n"] > len(shown):
         lines.append(f"... ({s['n'] - len(shown)} more in the JSON)")
+    if s.get("sim"):
+        lines.append(f"in the simulator ({s['sim']}, {s['sim_command']} 60 Hz commands), "
+                     "residual sway th5/th6 [deg] of the plan at tf_min and of the quintic at "
+                     "the same tf:")
+        for i in shown:
+            res, q = s["sim_residual_sway_deg"][i], s["sim_quintic_residual_sway_deg"][i]
+            flag = " DIVERGED" if s["sim_diverged"][i] else (
+                "" if s["sim_within_threshold"][i] else "  above the threshold")
+            lines.append(f"{s['names'][i]:<6}{fmt(res[0], '.3g') + ' / ' + fmt(res[1], '.3g'):>24}"
+                         f"   quintic {fmt(q[0], '.3g')} / {fmt(q[1], '.3g')}{flag}")
+        ok = sum(s["sim_within_threshold"])
+        lines.append(f"{ok} of {s['n']} within {lim['residual_sway_deg']:g} deg in the "
+                     f"simulator ({s['sim_seconds']:.1f} s)")
     counts = ", ".join(f"{k}: {v}" for k, v in s["counts"].items() if v)
     lines.append(f"status: {counts}; {s['seconds']:.2f} s (compilation included) on {s['device']}")
     files = [v for v in s["files"].values() if v and v != "-"]

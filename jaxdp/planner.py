@@ -73,12 +73,14 @@ class PlannerConfig(NamedTuple):
         iterated method's maximum iterations (default 8). Ignored by LNT.
       substeps: RK4 substeps per step in the nominal simulation and rollouts.
       tol: iterated method: stop when the relative cost decrease falls below it.
-      solver: how each pass's LQ problem is solved. "gramian" (default): in closed form
-        through the reachability Gramian (`jaxdp.gramian`): the same minimiser as the DP,
-        about 9 times cheaper, and exact in float32 where the Riccati recursion loses the
-        answer at large p / h; the iterated method's line search then tries open-loop
-        steps only. "riccati": the DP recursion of eqs. 19-22 (`jaxdp.lqr`), whose
-        feedback gains K_k also give the iterated method closed-loop trial steps.
+      solver: how each pass's LQ problem is solved (default: "riccati" for the iterated
+        method, "gramian" for LNT and LCSI). "gramian": in closed form through the
+        reachability Gramian (`jaxdp.gramian`): the same minimiser as the DP, about 9 times
+        cheaper, and exact in float32 where the Riccati recursion loses the answer at large
+        p / h; the iterated method's line search then tries open-loop steps only.
+        "riccati": the DP recursion of eqs. 19-22 (`jaxdp.lqr`), whose feedback gains K_k
+        also give the iterated method closed-loop trial steps (iLQR), which converge on
+        cases where open-loop steps stall (measured: experiments/README.md).
       parallel: "gramian" only: suffix products by `lax.associative_scan` (O(log N)
         depth; for long horizons on a GPU) instead of a sequential scan.
       unroll: `lax.scan` unrolling of the rollouts and recursions (fewer loop trips, a
@@ -93,7 +95,7 @@ class PlannerConfig(NamedTuple):
     passes: int | None = None
     substeps: int = 1
     tol: float = 1e-4
-    solver: str = "gramian"
+    solver: str | None = None
     parallel: bool = False
     unroll: int = 1
 
@@ -102,6 +104,9 @@ class PlannerConfig(NamedTuple):
         if self.passes is None:
             default = {"lcsi": 4, "iterated": 8}.get(self.method, 1)
             return self._replace(passes=default).validate()
+        if self.solver is None:
+            default = "riccati" if self.method == "iterated" and not self.parallel else "gramian"
+            return self._replace(solver=default).validate()
         if not isinstance(self.steps, (int, np.integer)) or self.steps < 2:
             raise ValueError(f"steps (N) must be an integer >= 2, got {self.steps!r}")
         if self.method not in METHODS:

@@ -53,6 +53,7 @@ class SweepSettings(NamedTuple):
     hinge: str = "paper"
     evaluate: str | None = None
     passes: int | None = None
+    solver: str | None = None
 
     def to_json(self) -> dict:
         d = self._asdict()
@@ -64,7 +65,7 @@ def _config(s: SweepSettings):
     from .planner import PlannerConfig
 
     return PlannerConfig(steps=s.steps, method=s.method, discretization=s.discretization,
-                         penalty=s.penalty, passes=s.passes).validate()
+                         penalty=s.penalty, passes=s.passes, solver=s.solver).validate()
 
 
 def _params(s: SweepSettings):
@@ -210,39 +211,9 @@ def load_sweep(out_dir: str) -> dict:
 
 def _simulate(scen, us, params, s: SweepSettings) -> dict:
     """Execute a chunk's DP plans and quintics on the servos (plain command)."""
-    import jax
+    from .forwarder.evaluate import simulate_batch
 
-    from .command import resample
-    from .forwarder.batch import ExecutionCases, execute
-    from .forwarder.servo import servo_gains, servo_model
-    from .maneuvers import initial_state
-    from .planner import plan_quintic
-
-    model = servo_model()
-    m = scen.maneuver
-    duration = float(np.max(np.asarray(m.tf))) + 6.0
-    q_us = jax.vmap(lambda mi, wi: plan_quintic(mi, params._replace(m=wi), s.steps)[0])(
-        m, scen.payload_mass)
-    samples = {}
-    for label, plans in (("dp", us), ("quintic", np.asarray(q_us))):
-        smp = jax.vmap(lambda u, mi: resample(u, mi, 60.0, duration=duration))(plans, m)
-        samples[label] = smp
-    x0 = np.asarray(initial_state(m), float)
-    gains = np.stack([np.stack(servo_gains(model, x)) for x in x0])  # (B, 2, 4)
-    b = x0.shape[0]
-    both = lambda f: np.concatenate([f(samples["dp"]), f(samples["quintic"])])
-    cases = ExecutionCases(
-        x0=np.concatenate([x0, x0]), q=both(lambda v: np.asarray(v.q, float)),
-        qd=both(lambda v: np.asarray(v.qd, float)), kp=np.concatenate([gains[:, 0]] * 2),
-        kv=np.concatenate([gains[:, 1]] * 2),
-        payload_mass=np.concatenate([np.asarray(scen.payload_mass, float)] * 2),
-        b5=np.full(2 * b, float(params.b5)), b6=np.full(2 * b, float(params.b6)),
-        tf=np.concatenate([np.asarray(m.tf, float)] * 2))
-    run = execute(model, cases, np.asarray(samples["dp"].t[0], float), duration,
-                  sim=s.evaluate, record_every=100)
-    dp, q = run.residual_sway[:b], run.residual_sway[b:]
-    return {"sim_residual_sway": dp, "sim_quintic_residual_sway": q, "sim_ratio": dp / q,
-            "sim_diverged": run.diverged[:b] | run.diverged[b:]}
+    return simulate_batch(scen, us, params, sim=s.evaluate)
 
 
 def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks, jax) -> dict:

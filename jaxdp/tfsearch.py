@@ -87,6 +87,7 @@ from .scenarios import Scenarios
 
 __all__ = [
     "STATUS",
+    "simulate_tf_min",
     "TFSearchSettings",
     "TimeBounds",
     "SearchResult",
@@ -795,6 +796,68 @@ def tf_grid(
     feasible = viol <= 0
     tf_min, tf_conn, index = grid_minimum(tfs, feasible)
     return GridResult(tfs, viol, feasible, cons, tf_min, tf_conn, index)
+
+
+# --------------------------------------------------------------------------- simulator
+
+
+def simulate_tf_min(
+    scenarios: Scenarios,
+    result: SearchResult,
+    config: PlannerConfig = PlannerConfig(),
+    params: CraneParams = CraneParams(),
+    *,
+    sim: str = "mujoco",
+    command: str = "servo-aware",
+    chunk_size: int = 1024,
+    progress: bool = False,
+) -> dict:
+    """Execute the minimum-time plans in the simulator (issue 5, item 5).
+
+    Each maneuver with a finite tf_min is re-planned at tf_min (`plan_batch`, the same
+    `config`; this reproduces the searched plan) and executed with its quintic of the same tf
+    on the MuJoCo forwarder's servos at 60 Hz (`jaxdp.forwarder.evaluate.simulate_batch`: C
+    MuJoCo on the CPU, ``sim="mjx"`` on a GPU). `command`: "servo-aware" (default: the 60 Hz
+    samples corrected for the servos' lag; a plain sample of a minimum-time plan leaves about
+    1 deg, see the README), "plain" or "ilc". Needs the `sim` extra (mujoco, mujoco-mjx).
+
+    Returns:
+      dict of NumPy arrays, leading axis B (NaN / False where tf_min is not finite):
+      model_residual_sway (B, 2) [rad], the re-planned plan's residual sway in the planner's
+      nonlinear model; sim_residual_sway and sim_quintic_residual_sway (B, 2) [rad], max
+      |th5|, |th6| over [tf_min, tf_min + 6 s] in the simulator; sim_ratio (B, 2);
+      sim_diverged (B,) bool; simulated (B,) bool, the cases executed.
+    """
+    from .batch import plan_batch
+    from .forwarder.evaluate import simulate_batch
+
+    tf_min = np.asarray(result.tf_min, np.float64).reshape(-1)
+    if tf_min.size != scenarios.size:
+        raise ValueError(f"result holds {tf_min.size} maneuvers, scenarios {scenarios.size}")
+    b = tf_min.size
+    out = {k: np.full((b, 2), np.nan) for k in ("model_residual_sway", "sim_residual_sway",
+                                                "sim_quintic_residual_sway", "sim_ratio")}
+    out["sim_diverged"] = np.zeros(b, bool)
+    done = np.isfinite(tf_min)
+    out["simulated"] = done.copy()
+    if not done.any():
+        return out
+    idx = np.flatnonzero(done)
+    sub = scenarios.take(idx)
+    m = sub.maneuver
+    sub = Scenarios(m._replace(tf=jnp.asarray(tf_min[idx], jnp.asarray(m.tf).dtype)),
+                    sub.payload_mass)
+    plans = plan_batch(sub, config, params, chunk_size=min(chunk_size, idx.size),
+                       keep_plans=True, progress=progress)
+    good = np.all(np.isfinite(plans.us), axis=(1, 2))
+    out["model_residual_sway"][idx] = plans.residual_sway
+    out["simulated"][idx] = good
+    if good.any():
+        run = simulate_batch(sub.take(np.flatnonzero(good)), plans.us[good], params, sim=sim,
+                             command=command, progress=progress)
+        for k, v in run.items():
+            out[k][idx[good]] = v
+    return out
 
 
 # --------------------------------------------------------------------------- figures

@@ -15,6 +15,9 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
     monkeypatch.setenv("JAXDP_SWEEP_N", "24")  # sweep_explore: a small sweep on 2 cores
     monkeypatch.setenv("JAXDP_SWEEP_STEPS", "100")
+    monkeypatch.setenv("JAXDP_TF_STEPS", "60")  # tf_search: a coarse planner, grid and batch
+    monkeypatch.setenv("JAXDP_TF_GRID", "24")
+    monkeypatch.setenv("JAXDP_TF_N", "1")  # (the batch search reuses the compiled one)
     nb = jupytext.read(path)
     nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     errors = [o for c in nb.cells for o in c.get("outputs", []) if o.get("output_type") == "error"]

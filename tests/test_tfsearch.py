@@ -193,6 +193,27 @@ def test_grid_minimum_definitions():
     assert np.max(grid[:, 1:] / grid[:, :-1]) <= 1.01 + 1e-12
 
 
+def test_minimum_time_plans_in_the_simulator(search):
+    pytest.importorskip("mujoco")
+    from jaxdp.forwarder.evaluate import simulate_plans
+    from jaxdp.planner import plan
+
+    sim = T.simulate_tf_min(ABC, search, LNT, P, sim="mujoco", command="plain")
+    assert sim["simulated"].tolist() == [True, True, False]  # C has no tf_min
+    assert np.all(np.isnan(sim["sim_residual_sway"][2])) and not sim["sim_diverged"].any()
+    # the re-plan at tf_min is the searched plan (the same residual sway in the model)
+    np.testing.assert_allclose(sim["model_residual_sway"][:2],
+                               search.report.residual_sway[:2], rtol=1e-6)
+    # LNT's plans at tf_min leave 0.5 deg in the model (its binding constraint); executed with
+    # the plain command on the physical hinge they stay well below the quintic's at that tf
+    assert np.all(sim["sim_ratio"][:2] < 0.4)
+    assert np.all(sim["sim_quintic_residual_sway"][:2].max(axis=1) > 0.5 * DEG)
+    # the batch path equals the one-maneuver path (simulate_plans) on A at its tf_min
+    m = jaxdp.maneuver("A")._replace(tf=jnp.asarray(search.tf_min[0]))
+    one = simulate_plans({"dp": plan(m, P, LNT).us}, m, P, command="plain", record_every=100)
+    np.testing.assert_allclose(sim["sim_residual_sway"][0], one.residual_sway[0], rtol=1e-6)
+
+
 def test_cli_tf_search_json_and_files(search, tmp_path, capsys):
     out = tmp_path / "run"
     rc = cli.main(["tf-search", "--maneuver", "A", "B", "C", "--method", "lnt",
@@ -200,6 +221,7 @@ def test_cli_tf_search_json_and_files(search, tmp_path, capsys):
                    "--out", str(out), "--no-progress"])
     assert rc == 0
     s = json.loads(capsys.readouterr().out)
+    assert s["hinge"] == "paper" and s["solver"] == "gramian" and "sim" not in s
     assert s["names"] == ["A", "B", "C"]
     assert s["status"] == ["converged", "converged", "infeasible"]
     np.testing.assert_allclose(s["tf_min"][:2], search.tf_min[:2], rtol=1e-12)

@@ -13,13 +13,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..command import CommandedTrajectory
 from ..crane.params import CraneParams
 from ..maneuvers import Maneuver, initial_state
 from .batch import ExecutionCases, execute
-from .feedforward import command_samples
+from .feedforward import COMMANDS, command_samples
 from .servo import ServoGains, servo_gains, servo_model
 
-__all__ = ["SimulatedPlans", "simulate_plans"]
+__all__ = ["SimulatedPlans", "simulate_plans", "simulate_batch"]
 
 
 class SimulatedPlans(NamedTuple):
@@ -110,3 +111,97 @@ def simulate_plans(
     run = execute(model, cases, st, duration, mode=mode, sim=sim, record_every=record_every)
     return SimulatedPlans(labels, run.t, run.x, st, cases.q, cases.qd, run.residual_sway,
                           run.diverged)
+
+
+def simulate_batch(
+    scenarios,
+    us,
+    params: CraneParams = CraneParams(),
+    *,
+    sim: str = "mujoco",
+    command: str = "plain",
+    hold: float = 6.0,
+    rate_hz: float = 60.0,
+    record_every: int = 100,
+    progress: bool = False,
+) -> dict:
+    """Execute a batch of plans and their quintics on the servos: one case per maneuver.
+
+    Each plan (and the quintic of the same maneuver and N) becomes a `rate_hz` command, linearly
+    interpolated at every 1 ms physics step, and runs on the physical variant with the default
+    servos and the case's payload mass (`jaxdp.forwarder.batch.execute`: C MuJoCo threaded,
+    or MJX vmapped). What `jaxdp sweep --evaluate` (plain) and `jaxdp tf-search --evaluate`
+    (servo-aware) run.
+
+    Args:
+      scenarios: `jaxdp.scenarios.Scenarios` (B cases: maneuver with its tf, payload mass).
+      us: the plans' held accelerations (B, N, 4).
+      params: the simulated crane (its m replaced per case).
+      sim: "mujoco" (C, CPU) or "mjx"; hold: simulated time after the latest tf [s].
+      command: "plain" (default; `jaxdp.command.resample`: the planned positions and rates,
+        vectorized), "servo-aware" or "ilc" (`feedforward.COMMANDS`: corrected for the servos'
+        lag on the case's own model, about 1 s of host work per plan).
+      progress: a progress bar over the plans' commands (not "plain").
+
+    Returns:
+      dict of NumPy arrays: sim_residual_sway and sim_quintic_residual_sway (B, 2) [rad]
+      (max |th5|, |th6| over t >= tf), sim_ratio (B, 2), sim_diverged (B,) bool.
+    """
+    import jax
+
+    from ..command import resample
+    from ..planner import plan_quintic
+    from .batch import ExecutionCases, execute
+
+    us = np.asarray(us, float)
+    m = scenarios.maneuver
+    tf = np.asarray(m.tf, float).reshape(-1)
+    if us.ndim != 3 or us.shape[0] != tf.size or us.shape[2] != 4:
+        raise ValueError(f"us must have shape (B, N, 4) with B = {tf.size} maneuvers, "
+                         f"got {us.shape}")
+    if not np.all(np.isfinite(us)):
+        raise ValueError("us (the plans) must be finite: drop the failed cases first")
+    if not (np.isfinite(hold) and hold > 0):
+        raise ValueError(f"hold must be a finite time > 0 s, got {hold}")
+    model = servo_model(params)
+    duration = float(np.max(tf)) + float(hold)
+    steps = us.shape[1]
+    q_us = jax.vmap(lambda mi, wi: plan_quintic(mi, params._replace(m=wi), steps)[0])(
+        m, scenarios.payload_mass)
+    x0 = np.asarray(initial_state(m), float)
+    gains = np.stack([np.stack(servo_gains(model, x)) for x in x0])  # (B, 2, 4)
+    b = x0.shape[0]
+    mass = np.asarray(scenarios.payload_mass, float)
+    if command == "plain":
+        sample = jax.vmap(lambda u, mi: resample(u, mi, rate_hz, duration=duration))
+        samples = [sample(plans, m) for plans in (us, np.asarray(q_us, float))]
+    elif command in COMMANDS:
+        from ..batch import progress_bar
+        from .batch import case_model
+
+        bar = progress_bar(2 * b, progress, f"{command} commands")
+        samples = []
+        for plans in (us, np.asarray(q_us, float)):
+            rows = []
+            for i in range(b):
+                mi = Maneuver(*(np.asarray(v)[i] for v in m))
+                cm = case_model(model, mass[i], params.b5, params.b6, *gains[i])
+                rows.append(command_samples(command, cm, plans[i], mi, x0[i], ServoGains(),
+                                            "linear", rate_hz, duration))
+                bar.update(1)
+            samples.append(CommandedTrajectory(*(np.stack(v) for v in zip(*rows))))
+        bar.close()
+    else:
+        raise ValueError(f"command must be one of {COMMANDS}, got {command!r}")
+    both = lambda f: np.concatenate([f(samples[0]), f(samples[1])])
+    cases = ExecutionCases(
+        x0=np.concatenate([x0, x0]), q=both(lambda v: np.asarray(v.q, float)),
+        qd=both(lambda v: np.asarray(v.qd, float)), kp=np.concatenate([gains[:, 0]] * 2),
+        kv=np.concatenate([gains[:, 1]] * 2), payload_mass=np.concatenate([mass, mass]),
+        b5=np.full(2 * b, float(params.b5)), b6=np.full(2 * b, float(params.b6)),
+        tf=np.concatenate([tf, tf]))
+    run = execute(model, cases, np.asarray(samples[0].t[0], float), duration, sim=sim,
+                  record_every=record_every)
+    dp, q = run.residual_sway[:b], run.residual_sway[b:]
+    return {"sim_residual_sway": dp, "sim_quintic_residual_sway": q, "sim_ratio": dp / q,
+            "sim_diverged": run.diverged[:b] | run.diverged[b:]}
