@@ -27,6 +27,11 @@ respected (default cpu, as in the other experiments); on a GPU:
 
     JAX_PLATFORMS=cuda python experiments/tf_search_verify.py --n 200 --steps 350
     python experiments/tf_search_verify.py --n 20 --steps 100 --method lnt   # CPU check
+
+The benchmark of issue 5, item 8 (the search's wall time on 1000 maneuvers against the grid
+in the same run) is `--n 1000`; where the full grid is too costly (the CPU), `--grid-n K`
+grids only the first K maneuvers: agreement is then reported on those K, and the grid's wall
+time for all n is extrapolated linearly from them (`wall_seconds.grid_extrapolated_to_n`).
 """
 
 from __future__ import annotations
@@ -67,12 +72,18 @@ def parse(argv=None):
     ap.add_argument("--chunk-size", type=int, default=256, help="search: cases per call")
     ap.add_argument("--grid-chunk", type=int, default=8,
                     help="grid: cases per call (each call plans grid-chunk x G maneuvers)")
+    ap.add_argument("--grid-n", type=int, default=None,
+                    help="grid only the first K maneuvers (default all): a benchmark of the "
+                    "search on --n maneuvers whose grid is too costly for this machine; the "
+                    "grid's wall time for --n is then extrapolated (marked so)")
     ap.add_argument("--no-baseline", action="store_true",
                     help="skip the derivative-free baseline (iterations = 0)")
     ap.add_argument("--tag", default=None, help="output name suffix (default from settings)")
     ap.add_argument("--plot-only", action="store_true",
                     help="redraw the figure from the JSON of --tag (no computation)")
     args = ap.parse_args(argv)
+    if args.grid_n is not None and not 1 <= args.grid_n <= args.n:
+        ap.error(f"--grid-n must be between 1 and --n = {args.n}, got {args.grid_n}")
     if args.n < 1 or args.steps < 2 or not (args.threshold > 0) or not (args.spacing > 0):
         ap.error("need --n >= 1, --steps >= 2, --threshold > 0 and --spacing > 0")
     return args
@@ -142,20 +153,23 @@ def main(argv=None):
         st0 = settings._replace(iterations=0)
         base, b_first, b_second = timed(search(st0, scen), search(st0, first),
                                         "baseline (bisection, no derivatives)")
-    tfs = T.default_grid(scen, params, settings, spacing=args.spacing)
+    k = args.grid_n or args.n  # the grid's maneuvers: the first k
+    gscen = scen.take(np.arange(k))
+    tfs = T.default_grid(gscen, params, settings, spacing=args.spacing)
     log(f"grid: {tfs.shape[0]} x {tfs.shape[1]} points (spacing <= {args.spacing:g})")
-    gc = min(args.grid_chunk, args.n)
-    warm_idx = warm(gc)
+    gc = min(args.grid_chunk, k)
+    glong = int(np.argmax(tfs[:, -1]))
+    warm_idx = np.concatenate([[glong], np.arange(gc - 1)]).astype(int)
     grid, g_first, g_second = timed(
-        lambda: T.tf_grid(scen, tfs, config, settings.bounds, params, chunk_size=gc),
-        lambda: T.tf_grid(scen.take(warm_idx), tfs[warm_idx], config, settings.bounds, params,
+        lambda: T.tf_grid(gscen, tfs, config, settings.bounds, params, chunk_size=gc),
+        lambda: T.tf_grid(gscen.take(warm_idx), tfs[warm_idx], config, settings.bounds, params,
                           chunk_size=gc, progress=False),
         "grid")
 
     def compare(res):
-        ts, tg = np.asarray(res.tf_min, float), grid.tf_min
+        ts, tg = np.asarray(res.tf_min, float)[:k], grid.tf_min
         both = np.isfinite(ts) & np.isfinite(tg)
-        neither = ~np.isfinite(ts) & ~np.isfinite(tg) & (np.asarray(res.status) == 1)
+        neither = ~np.isfinite(ts) & ~np.isfinite(tg) & (np.asarray(res.status)[:k] == 1)
         rel = np.where(both, ts / np.where(both, tg, 1.0) - 1.0, np.nan)
         agree = (both & (np.abs(rel) <= 0.01)) | neither
         q = lambda p: float(np.nanpercentile(np.abs(rel), p)) if both.any() else None
@@ -194,11 +208,15 @@ def main(argv=None):
             "feasible_cases": int(np.isfinite(grid.tf_min).sum()),
             "non_monotone_cases": int(nonmono.sum()),
         },
-        "compute_ratio_plans": grid_plans / max(cmp_search["plans"], 1),
+        "compute_ratio_plans": grid_plans * args.n / k / max(cmp_search["plans"], 1),
         "wall_seconds": {"search": s_second, "grid": g_second, "search_first_call": s_first,
                          "grid_first_call": g_first},
-        "compute_ratio_wall": g_second / s_second,
+        "compute_ratio_wall": g_second * args.n / k / s_second,
+        "grid_n": k,
     }
+    if k < args.n:  # the grid ran on the first k maneuvers only
+        summary["wall_seconds"]["grid_extrapolated_to_n"] = g_second * args.n / k
+        summary["grid"]["plans_extrapolated_to_n"] = grid_plans * args.n // k
     if base is not None:
         cmp_base = compare(base)
         summary["baseline"] = {k: v for k, v in cmp_base.items()
@@ -210,11 +228,12 @@ def main(argv=None):
                for c in cons]
     distance = T.tip_distance(scen.maneuver, params)
     m = scen.maneuver
+    pad = lambda v: np.concatenate([np.asarray(v, float), np.full(args.n - k, np.nan)])
     cases = {
-        "tf_search": np.asarray(r.tf_min), "tf_grid": grid.tf_min,
-        "tf_grid_connected": grid.tf_min_connected, "tf_below": np.asarray(r.tf_below),
-        "status": np.asarray(r.status), "rel_error": cmp_search["rel_error"],
-        "agree": cmp_search["agree_mask"], "tf_warm": np.asarray(r.bounds.quintic),
+        "tf_search": np.asarray(r.tf_min), "tf_grid": pad(grid.tf_min),
+        "tf_grid_connected": pad(grid.tf_min_connected), "tf_below": np.asarray(r.tf_below),
+        "status": np.asarray(r.status), "rel_error": pad(cmp_search["rel_error"]),
+        "agree": pad(cmp_search["agree_mask"]), "tf_warm": np.asarray(r.bounds.quintic),
         "tf_lower": np.asarray(r.bounds.lower), "tf_upper": np.asarray(r.bounds.upper),
         "gradient_steps": np.asarray(r.gradient_steps), "probes": np.asarray(r.probes),
         "binding": binding, "distance_m": distance,
@@ -248,11 +267,12 @@ def main(argv=None):
     _figure(cases, summary, fig_path, args)
     log("wrote", fig_path.relative_to(HERE.parent))
     s = summary
-    log(f"agree (within 1 %, or both infeasible): {s['search']['agree']} / {args.n} = "
+    log(f"agree (within 1 %, or both infeasible): {s['search']['agree']} / {k} = "
         f"{100 * s['search']['agree_fraction']:.1f} % (goal 95 %: "
         f"{'met' if s['met'] else 'NOT met'}); |rel| median "
         f"{s['search']['rel_error_abs_median']}, p95 {s['search']['rel_error_abs_p95']}")
-    log(f"cost: grid {grid_plans} plans, search {s['search']['plans']} "
+    log(f"cost: grid {grid_plans} plans on {k} maneuvers, search {s['search']['plans']} on "
+        f"{args.n} "
         f"({s['search']['plans_per_case']:.1f} a case): ratio {s['compute_ratio_plans']:.1f} "
         f"in plans, {s['compute_ratio_wall']:.1f} in wall time")
     if base is not None:
@@ -300,8 +320,8 @@ def _figure(cases, summary, path, args):
         a1.plot(tg[sel], ts[sel], "o", ms=4, alpha=0.8, label=f"binding: {k}")
     a1.set_xlabel("grid minimum tf [s]")
     a1.set_ylabel("search tf_min [s]")
-    a1.set_title(f"{summary['search']['agree']} / {summary['n']} agree (within 1 % or both "
-                 "infeasible)")
+    a1.set_title(f"{summary['search']['agree']} / {summary.get('grid_n', summary['n'])} agree "
+                 "(within 1 % or both infeasible)")
     a1.legend(fontsize=8)
     a1.grid(alpha=0.3)
     if both.any():
