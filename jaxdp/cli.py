@@ -669,6 +669,7 @@ def _run(name, m, params, config, custom, bounds=None):
             "sway0": np.asarray(m.sway0, np.float64).tolist(),
         },
         "method": config.method,
+        "solver": config.solver,
         "discretization": config.discretization,
         "effort": config.effort,
         "steps": config.steps,

@@ -48,6 +48,7 @@ def test_plan_json(planned):
     assert r["dp"][0] < 1e-2 * r["quintic"][0] and r["dp"][1] < 1e-2 * r["quintic"][1]
     assert s["ratio"] == pytest.approx([r["dp"][0] / r["quintic"][0], r["dp"][1] / r["quintic"][1]])
     assert s["method"] == "iterated" and s["discretization"] == "rk4" and s["steps"] == STEPS
+    assert s["solver"] == "riccati"  # the iterated method's default (closed-loop line search)
     assert s["tf"] == 3.5 and s["penalty"] == jaxdp.PlannerConfig().penalty
     assert s["converged"] is True and 1 <= s["iterations"] <= 8
     assert s["plan_seconds"] > 0 and s["compile_seconds"] >= 0
