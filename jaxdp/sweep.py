@@ -213,7 +213,9 @@ def _simulate(scen, us, params, s: SweepSettings) -> dict:
     """Execute a chunk's DP plans and quintics on the servos (plain command)."""
     from .forwarder.evaluate import simulate_batch
 
-    return simulate_batch(scen, us, params, sim=s.evaluate)
+    out = simulate_batch(scen, us, params, sim=s.evaluate)
+    out.pop("simulated")  # a plan that is not finite: its case's status already says so
+    return out
 
 
 def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks, jax) -> dict:

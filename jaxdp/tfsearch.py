@@ -849,14 +849,10 @@ def simulate_tf_min(
                     sub.payload_mass)
     plans = plan_batch(sub, config, params, chunk_size=min(chunk_size, idx.size),
                        keep_plans=True, progress=progress)
-    good = np.all(np.isfinite(plans.us), axis=(1, 2))
     out["model_residual_sway"][idx] = plans.residual_sway
-    out["simulated"][idx] = good
-    if good.any():
-        run = simulate_batch(sub.take(np.flatnonzero(good)), plans.us[good], params, sim=sim,
-                             command=command, progress=progress)
-        for k, v in run.items():
-            out[k][idx[good]] = v
+    run = simulate_batch(sub, plans.us, params, sim=sim, command=command, progress=progress)
+    for k, v in run.items():
+        out[k][idx] = v
     return out
 
 

@@ -195,7 +195,7 @@ def test_grid_minimum_definitions():
 
 def test_minimum_time_plans_in_the_simulator(search):
     pytest.importorskip("mujoco")
-    from jaxdp.forwarder.evaluate import simulate_plans
+    from jaxdp.forwarder.evaluate import simulate_batch, simulate_plans
     from jaxdp.planner import plan
 
     sim = T.simulate_tf_min(ABC, search, LNT, P, sim="mujoco", command="plain")
@@ -210,8 +210,16 @@ def test_minimum_time_plans_in_the_simulator(search):
     assert np.all(sim["sim_quintic_residual_sway"][:2].max(axis=1) > 0.5 * DEG)
     # the batch path equals the one-maneuver path (simulate_plans) on A at its tf_min
     m = jaxdp.maneuver("A")._replace(tf=jnp.asarray(search.tf_min[0]))
-    one = simulate_plans({"dp": plan(m, P, LNT).us}, m, P, command="plain", record_every=100)
+    us = plan(m, P, LNT).us
+    one = simulate_plans({"dp": us}, m, P, command="plain", record_every=100)
     np.testing.assert_allclose(sim["sim_residual_sway"][0], one.residual_sway[0], rtol=1e-6)
+    # a plan that is not finite is not simulated (NaN rows, flagged), its neighbour unharmed
+    two = Scenarios(stack_maneuvers([m, m]), jnp.full((2,), 495.0))
+    run = simulate_batch(two, np.stack([us, np.full_like(us, np.nan)]), P)
+    assert run["simulated"].tolist() == [True, False] and np.isnan(run["sim_ratio"][1]).all()
+    np.testing.assert_allclose(run["sim_residual_sway"][0], one.residual_sway[0], rtol=1e-6)
+    with pytest.raises(ValueError, match="command must be one of"):
+        simulate_batch(two, np.stack([us, us]), P, command="fast")
 
 
 def test_cli_tf_search_json_and_files(search, tmp_path, capsys):

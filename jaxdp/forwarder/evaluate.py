@@ -135,7 +135,8 @@ def simulate_batch(
 
     Args:
       scenarios: `jaxdp.scenarios.Scenarios` (B cases: maneuver with its tf, payload mass).
-      us: the plans' held accelerations (B, N, 4).
+      us: the plans' held accelerations (B, N, 4); a plan that is not finite (a failed case)
+        is not simulated: its rows are NaN and `simulated` is False.
       params: the simulated crane (its m replaced per case).
       sim: "mujoco" (C, CPU) or "mjx"; hold: simulated time after the latest tf [s].
       command: "plain" (default; `jaxdp.command.resample`: the planned positions and rates,
@@ -145,7 +146,8 @@ def simulate_batch(
 
     Returns:
       dict of NumPy arrays: sim_residual_sway and sim_quintic_residual_sway (B, 2) [rad]
-      (max |th5|, |th6| over t >= tf), sim_ratio (B, 2), sim_diverged (B,) bool.
+      (max |th5|, |th6| over t >= tf), sim_ratio (B, 2), sim_diverged (B,) bool, simulated
+      (B,) bool.
     """
     import jax
 
@@ -154,15 +156,24 @@ def simulate_batch(
     from .batch import ExecutionCases, execute
 
     us = np.asarray(us, float)
-    m = scenarios.maneuver
-    tf = np.asarray(m.tf, float).reshape(-1)
+    tf = np.asarray(scenarios.maneuver.tf, float).reshape(-1)
     if us.ndim != 3 or us.shape[0] != tf.size or us.shape[2] != 4:
         raise ValueError(f"us must have shape (B, N, 4) with B = {tf.size} maneuvers, "
                          f"got {us.shape}")
-    if not np.all(np.isfinite(us)):
-        raise ValueError("us (the plans) must be finite: drop the failed cases first")
     if not (np.isfinite(hold) and hold > 0):
         raise ValueError(f"hold must be a finite time > 0 s, got {hold}")
+    if command not in COMMANDS:
+        raise ValueError(f"command must be one of {COMMANDS}, got {command!r}")
+    finite = np.all(np.isfinite(us), axis=(1, 2))
+    out = {k: np.full((tf.size, 2), np.nan) for k in ("sim_residual_sway",
+                                                      "sim_quintic_residual_sway", "sim_ratio")}
+    out.update(sim_diverged=np.zeros(tf.size, bool), simulated=finite)
+    if not finite.any():
+        return out
+    if not finite.all():
+        keep = np.flatnonzero(finite)
+        scenarios, us, tf = scenarios.take(keep), us[keep], tf[keep]
+    m = scenarios.maneuver
     model = servo_model(params)
     duration = float(np.max(tf)) + float(hold)
     steps = us.shape[1]
@@ -175,7 +186,7 @@ def simulate_batch(
     if command == "plain":
         sample = jax.vmap(lambda u, mi: resample(u, mi, rate_hz, duration=duration))
         samples = [sample(plans, m) for plans in (us, np.asarray(q_us, float))]
-    elif command in COMMANDS:
+    else:
         from ..batch import progress_bar
         from .batch import case_model
 
@@ -191,8 +202,6 @@ def simulate_batch(
                 bar.update(1)
             samples.append(CommandedTrajectory(*(np.stack(v) for v in zip(*rows))))
         bar.close()
-    else:
-        raise ValueError(f"command must be one of {COMMANDS}, got {command!r}")
     both = lambda f: np.concatenate([f(samples[0]), f(samples[1])])
     cases = ExecutionCases(
         x0=np.concatenate([x0, x0]), q=both(lambda v: np.asarray(v.q, float)),
@@ -203,5 +212,7 @@ def simulate_batch(
     run = execute(model, cases, np.asarray(samples[0].t[0], float), duration, sim=sim,
                   record_every=record_every)
     dp, q = run.residual_sway[:b], run.residual_sway[b:]
-    return {"sim_residual_sway": dp, "sim_quintic_residual_sway": q, "sim_ratio": dp / q,
-            "sim_diverged": run.diverged[:b] | run.diverged[b:]}
+    out["sim_residual_sway"][finite], out["sim_quintic_residual_sway"][finite] = dp, q
+    out["sim_ratio"][finite] = dp / q
+    out["sim_diverged"][finite] = run.diverged[:b] | run.diverged[b:]
+    return out
