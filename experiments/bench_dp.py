@@ -76,6 +76,7 @@ def main(argv=None):
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}", flush=True)
     m64, params64 = jaxdp.maneuver("A"), jaxdp.CraneParams()
     lq_rows, plan_rows = [], []
+
     def save():  # after every row: a run stopped at its time limit keeps what it measured
         if args.json:
             with open(args.json, "w") as f:

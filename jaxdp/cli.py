@@ -1290,7 +1290,7 @@ def _cmd_tf_search(args) -> int:
                  tf_warm=r.bounds.quintic, distance=distance, q0=np.asarray(m.q0),
                  qf=np.asarray(m.qf), sway0=np.asarray(m.sway0),
                  payload_mass=np.asarray(scen.payload_mass),
-                 **({k: v for k, v in sim.items()} if sim else {}))
+                 **(sim or {}))
         labels = names if len(names) <= 12 else None
         tfsearch.plot_progress(r, files["progress_png"], labels=labels)
         tfsearch.plot_tf_min(r, distance, files["distance_png"], labels=labels)

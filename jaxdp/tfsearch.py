@@ -818,8 +818,9 @@ def simulate_tf_min(
     `config`; this reproduces the searched plan) and executed with its quintic of the same tf
     on the MuJoCo forwarder's servos at 60 Hz (`jaxdp.forwarder.evaluate.simulate_batch`: C
     MuJoCo on the CPU, ``sim="mjx"`` on a GPU). `command`: "servo-aware" (default: the 60 Hz
-    samples corrected for the servos' lag; a plain sample of a minimum-time plan leaves about
-    1 deg, see the README), "plain" or "ilc". Needs the `sim` extra (mujoco, mujoco-mjx).
+    samples corrected for the servos' lag: on A, B, C at tf_min 0.007-0.023 deg against
+    0.29-0.60 deg with the plain samples, see the README), "plain" or "ilc". Needs the `sim`
+    extra (mujoco, mujoco-mjx).
 
     Returns:
       dict of NumPy arrays, leading axis B (NaN / False where tf_min is not finite):

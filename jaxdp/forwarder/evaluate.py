@@ -16,7 +16,7 @@ import numpy as np
 from ..command import CommandedTrajectory
 from ..crane.params import CraneParams
 from ..maneuvers import Maneuver, initial_state
-from .batch import ExecutionCases, execute
+from .batch import ExecutionCases, case_model, execute
 from .feedforward import COMMANDS, command_samples
 from .servo import ServoGains, servo_gains, servo_model
 
@@ -153,7 +153,6 @@ def simulate_batch(
 
     from ..command import resample
     from ..planner import plan_quintic
-    from .batch import ExecutionCases, execute
 
     us = np.asarray(us, float)
     tf = np.asarray(scenarios.maneuver.tf, float).reshape(-1)
@@ -188,7 +187,6 @@ def simulate_batch(
         samples = [sample(plans, m) for plans in (us, np.asarray(q_us, float))]
     else:
         from ..batch import progress_bar
-        from .batch import case_model
 
         bar = progress_bar(2 * b, progress, f"{command} commands")
         samples = []
