@@ -13,11 +13,18 @@ RK4 step and their residual sway measured), for each DP formulation of `--formul
 * ``gramian-parallel``: the same with the suffix products by associative scan;
 * ``gramian-unroll``: the default with every scan unrolled `--unroll` times;
 * ``gramian-coarse``: the default with the nonlinear check on a 2.5 ms RK4 step instead of
-  1 ms (`plan_batch(check_dt=...)`).
+  1 ms (`plan_batch(check_dt=2.5e-3)`);
+* ``gramian-grid``: the default with the check on the planning grid (`plan_batch(check_dt=
+  0.02)`: the planner's own rollouts of the plan and its quintic, h = tf / N <= 17 ms here,
+  and the 6 s window in 300 RK4 steps of 20 ms, its peaks refined between samples);
+* ``gramian-fused``, ``gramian-grid-fused``: those two with A_k, B_k formed inside the
+  suffix-product scan instead of stored (`PlannerConfig(fused=True)`).
 
 Per row: wall seconds of one call (median of `--repeats`, compile excluded and timed
-apart), plans per second, peak device memory (GPU: `memory_stats()["peak_bytes_in_use"]`),
-(the process's peak so far, so a row after a larger one shows that one's),
+apart), plans per second, peak device memory (GPU: `memory_stats()["peak_bytes_in_use"]`,
+the process's peak so far, so a row after a larger one shows that one's), XLA's buffer
+account of the compiled call (`memory_analysis()`: temporaries + arguments + outputs, on
+every backend),
 and the XLA cost-analysis FLOPs of the call, as a fraction of the device's peak
 (`--peak-tflops`, default H100/H200 SXM non-tensor: 67 TFLOP/s FP32, 34 FP64). XLA's cost
 analysis counts a loop body once, not once per trip (the iterated method shows the same FLOPs
@@ -49,7 +56,8 @@ def main(argv=None):
     ap.add_argument("--methods", nargs="+", default=["lnt", "iterated"])
     ap.add_argument("--formulations", nargs="+", default=["riccati", "gramian"],
                     choices=("riccati", "gramian", "gramian-parallel", "gramian-unroll",
-                             "gramian-coarse"))
+                             "gramian-coarse", "gramian-grid", "gramian-fused",
+                             "gramian-grid-fused"))
     ap.add_argument("--unroll", type=int, default=8)
     ap.add_argument("--max-batch-iterated", type=int, default=None,
                     help="skip iterated rows above this batch (memory)")
@@ -74,7 +82,7 @@ def main(argv=None):
 
     import jaxdp
     from jaxdp.batch import _plan_chunk, plan_batch
-    from jaxdp.metrics import default_substeps
+    from jaxdp.metrics import check_steps
     from jaxdp.scenarios import random_scenarios
 
     dev = jax.devices()[0]
@@ -85,12 +93,16 @@ def main(argv=None):
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}",
           flush=True)
     print("| method | formulation | N | batch | compile s | call s | plans/s | peak memory MB "
-          "| GFLOP/call | fraction of peak |\n|---|---|---|---|---|---|---|---|---|---|",
+          "| XLA buffers MB | GFLOP/call | fraction of peak |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|",
           flush=True)
     gram = dict(solver="gramian")
     overrides = {"riccati": dict(solver="riccati"), "gramian": gram,
                  "gramian-parallel": dict(gram, parallel=True),
-                 "gramian-unroll": dict(gram, unroll=args.unroll), "gramian-coarse": gram}
+                 "gramian-unroll": dict(gram, unroll=args.unroll), "gramian-coarse": gram,
+                 "gramian-grid": gram, "gramian-fused": dict(gram, fused=True),
+                 "gramian-grid-fused": dict(gram, fused=True)}
+    check_dt = {"gramian-coarse": 2.5e-3, "gramian-grid": 0.02, "gramian-grid-fused": 0.02}
 
     def save(f32=None):  # after every row: a run stopped at its time limit keeps what it measured
         if args.json:
@@ -105,10 +117,10 @@ def main(argv=None):
             continue
         cfg = jaxdp.PlannerConfig(steps=steps, method=method, **overrides[form])
         s = random_scenarios(b, seed=0, dtype=dtype)
-        sub = default_substeps(6.0, steps, 2.5e-3 if form == "gramian-coarse" else 1e-3)
+        check = check_steps(6.0, steps, check_dt.get(form, 1e-3))
         p = jax.tree.map(lambda v: jnp.asarray(v, dtype), params)
         t0 = time.perf_counter()
-        lowered = _plan_chunk.lower(s.maneuver, s.payload_mass, p, cfg, sub, False)
+        lowered = _plan_chunk.lower(s.maneuver, s.payload_mass, p, cfg, check, False)
         compiled = lowered.compile()
         compile_s = time.perf_counter() - t0
         try:
@@ -117,6 +129,12 @@ def main(argv=None):
             flops = float(cost.get("flops", float("nan")))
         except Exception:  # cost analysis is not available on every backend
             flops = float("nan")
+        try:  # XLA's own account of the call's buffers (on every backend, the CPU too)
+            ma = compiled.memory_analysis()
+            xla_mb = (ma.temp_size_in_bytes + ma.argument_size_in_bytes
+                      + ma.output_size_in_bytes) / 2**20
+        except Exception:
+            xla_mb = float("nan")
         run = lambda: jax.block_until_ready(compiled(s.maneuver, s.payload_mass, p))
         run()
         times = []
@@ -132,12 +150,13 @@ def main(argv=None):
         frac = flops / call / (peak * 1e12)
         row = dict(method=method, formulation=form, steps=steps, batch=b,
                    compile_s=compile_s, call_s=call,
-                   plans_per_second=b / call, peak_memory_mb=mem, flops=flops,
+                   plans_per_second=b / call, peak_memory_mb=mem, xla_buffer_mb=xla_mb,
+                   flops=flops,
                    fraction_of_peak=frac)
         rows.append(row)
         print(f"| {method} | {form} | {steps} | {b} | {compile_s:.1f} | {call:.4g} "
               f"| {b / call:.4g} "
-              f"| {mem:.0f} | {flops / 1e9:.3g} | {frac:.2e} |", flush=True)
+              f"| {mem:.0f} | {xla_mb:.0f} | {flops / 1e9:.3g} | {frac:.2e} |", flush=True)
         save()
     f32 = None
     if args.f32_cases:

@@ -10,9 +10,12 @@ Two tables, each with the naive scan (the Riccati DP of eqs. 19-22 as one `lax.s
    form with an associative scan (O(log N) depth).
 2. **Complete plan** at N = `--plan-steps`: nominal quintic rollout, linearization, the LQ
    solve, the nonlinear rollout and the nonlinear check (the plan and its quintic simulated
-   and their residual sway measured, as `jaxdp.batch`), for LNT with each solver, with the
-   check at <= 1 ms RK4 steps over [0, tf] (as `jaxdp plan`) and with the check on the
-   planning grid (`--coarse-check`: one RK4 step per plan step).
+   and their residual sway measured, as `jaxdp.batch`), for LNT with each solver, with three
+   checks: "1 ms" (RK4 steps <= 1 ms over [0, tf], as `jaxdp plan`, and the 6 s window in
+   2.5 ms steps); "plan grid, 60 Hz window" (the planner's own rollouts of the plan and its
+   quintic, and the window in 360 steps, as `plan_batch(check_dt=...)` where check_dt >=
+   tf / N); "plan's rollout only" (`jaxdp.plan`: its nonlinear rollout and terminal error,
+   no window, no quintic).
 
 Times are medians of `--repeats` calls after a warm-up call, each ended by
 `block_until_ready`; the first call (compile) is reported apart.
@@ -69,8 +72,8 @@ def main(argv=None):
     from jaxdp.linearize import linearize
     from jaxdp.lqr import rollout_lq, solve_lq
     from jaxdp.maneuvers import goal_state
-    from jaxdp.metrics import default_substeps
-    from jaxdp.planner import PlannerConfig, _nominal, _penalty_problem
+    from jaxdp.metrics import check_steps
+    from jaxdp.planner import PlannerConfig, _nominal, _penalty_problem, plan
 
     dev = jax.devices()[0]
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}", flush=True)
@@ -135,21 +138,30 @@ def main(argv=None):
     print(f"\nComplete LNT plan at N = {args.plan_steps} (maneuver A), ms per plan\n"
           "| dtype | solver | check | ms | first call s | ratio dp/quintic |\n"
           "|---|---|---|---|---|---|", flush=True)
+    tf = float(m64.tf)
+    # The check of the plan and its quintic: RK4 over [0, tf] <= 1 ms and the 6 s window
+    # in 1200 x 2.5 ms steps (plan_batch's default); or the planner's own rollouts and the
+    # window at 60 Hz (check_dt >= tf / N); or none but the planner's own nonlinear rollout
+    # (jaxdp.plan: terminal error only).
+    checks = (("1 ms", check_steps(tf, args.plan_steps, 1e-3)),
+              ("plan grid, 60 Hz window", (1, 360, 1)), ("plan's rollout only", None))
     for dtype_name in args.dtype:
         dtype = jnp.dtype(dtype_name)
         m, params = cast((m64, params64), dtype)
         mass = jnp.asarray(params64.m, dtype)
         for solver in ("riccati", "gramian"):
             cfg = PlannerConfig(steps=args.plan_steps, method="lnt", solver=solver).validate()
-            for check, sub in (("1 ms", default_substeps(float(m64.tf), cfg.steps)),
-                               ("plan grid", 1)):
-                fn = jax.jit(lambda m_, w_: _case(m_, w_, params, cfg, sub, False))
+            for check_name, check in checks:
+                if check is None:
+                    fn = jax.jit(lambda m_, w_: plan(m_, params._replace(m=w_), cfg).us)
+                else:
+                    fn = jax.jit(lambda m_, w_: _case(m_, w_, params, cfg, check, False))
                 first, med = _time(fn, (m, mass), args.repeats)
-                ratio = float(jnp.max(fn(m, mass)["ratio"]))
-                plan_rows.append(dict(dtype=dtype_name, solver=solver, check=check,
+                ratio = float(jnp.max(fn(m, mass)["ratio"])) if check else float("nan")
+                plan_rows.append(dict(dtype=dtype_name, solver=solver, check=check_name,
                                       ms=med * 1e3, first_call_s=first, ratio=ratio))
-                print(f"| {dtype_name} | {solver} | {check} | {med * 1e3:.3g} | {first:.2f} "
-                      f"| {ratio:.3g} |", flush=True)
+                print(f"| {dtype_name} | {solver} | {check_name} | {med * 1e3:.3g} "
+                      f"| {first:.2f} | {ratio:.3g} |", flush=True)
                 save()
 
 

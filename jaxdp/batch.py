@@ -36,7 +36,7 @@ import numpy as np
 
 from .crane.params import CraneParams
 from .maneuvers import Maneuver, validate_maneuver
-from .metrics import default_substeps, evaluate
+from .metrics import HOLD_TIME, check_steps, evaluate, measure
 from .planner import PlannerConfig, plan
 from .scenarios import Scenarios
 
@@ -74,13 +74,24 @@ class BatchResult(NamedTuple):
     us: np.ndarray | None = None
 
 
-def _case(m: Maneuver, mass, params: CraneParams, config: PlannerConfig, substeps: int,
+def _case(m: Maneuver, mass, params: CraneParams, config: PlannerConfig, check: tuple,
           keep_plans: bool):
     p = params._replace(m=mass)
     dp = plan(m, p, config)
+    substeps, hold_steps, hold_substeps = check
     # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
-    check = lambda us: evaluate(us, m, p, substeps=substeps, unroll=config.unroll)[0]
-    both = jax.vmap(check)(jnp.stack([dp.us, dp.nominal_us]))
+    us_both = jnp.stack([dp.us, dp.nominal_us])
+    if substeps == config.substeps:
+        # The check's step is the planner's: its rollouts are the planner's own.
+        both = jax.vmap(
+            lambda xs, us: measure(xs, us, m, p, HOLD_TIME, hold_steps, hold_substeps,
+                                   config.unroll)[0]
+        )(jnp.stack([dp.xs, dp.nominal_xs]), us_both)
+    else:
+        both = jax.vmap(
+            lambda us: evaluate(us, m, p, substeps, HOLD_TIME, hold_steps, hold_substeps,
+                                config.unroll)[0]
+        )(us_both)
     md, mq = jax.tree.map(lambda v: v[0], both), jax.tree.map(lambda v: v[1], both)
     status = jnp.where(
         ~dp.finite, 1, jnp.where(~dp.converged, 2, jnp.where(~(md.finite & mq.finite), 3, 0))
@@ -101,9 +112,9 @@ def _case(m: Maneuver, mass, params: CraneParams, config: PlannerConfig, substep
     return out
 
 
-@functools.partial(jax.jit, static_argnames=("config", "substeps", "keep_plans"))
-def _plan_chunk(m, mass, params, config, substeps, keep_plans):
-    return jax.vmap(lambda mi, wi: _case(mi, wi, params, config, substeps, keep_plans))(m, mass)
+@functools.partial(jax.jit, static_argnames=("config", "check", "keep_plans"))
+def _plan_chunk(m, mass, params, config, check, keep_plans):
+    return jax.vmap(lambda mi, wi: _case(mi, wi, params, config, check, keep_plans))(m, mass)
 
 
 def batch_mesh(devices=None):
@@ -157,9 +168,12 @@ def plan_batch(
       progress: show a progress bar over chunks (stderr).
       on_chunk: called as on_chunk(start, stop, BatchResult of that chunk) after each chunk.
       start_chunk: skip the chunks before this one (resuming); their rows are NaN / status -1.
-      check_dt: the nonlinear check's RK4 step is at most this [s] over [0, tf] (default
-        1 ms, as for `jaxdp plan`; the 6 s window after tf is sampled every 5 ms with
-        2.5 ms RK4 steps).
+      check_dt: the nonlinear check's RK4 step is at most this [s] (`jaxdp.metrics.check_steps`;
+        default 1 ms over [0, tf], as for `jaxdp plan`, and the 6 s window after tf sampled
+        every 5 ms with 2.5 ms RK4 steps). Where it is no finer than the planning grid
+        (check_dt >= tf / N with `PlannerConfig.substeps=1`) the planner's own rollouts are
+        judged and only the window is simulated; above 5 ms the window is sampled every
+        check_dt (1/60: a 60 Hz controller's view, about 3 times cheaper than 1 ms).
 
     Returns:
       `BatchResult` (NumPy arrays).
@@ -176,8 +190,7 @@ def plan_batch(
     n_chunks = -(-b // chunk)
     if not (isinstance(check_dt, (int, float)) and 0 < check_dt <= 0.1):
         raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
-    substeps = default_substeps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps,
-                                check_dt)
+    check = check_steps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps, check_dt)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     params_dev = jax.device_put(params, replicated)
@@ -188,7 +201,7 @@ def plan_batch(
         index = np.concatenate([np.arange(lo, hi), np.full(chunk - (hi - lo), lo)])
         sc = scenarios.take(index)
         m_dev, w_dev = jax.device_put((sc.maneuver, sc.payload_mass), sharding)
-        out = _plan_chunk(m_dev, w_dev, params_dev, config, substeps, keep_plans)
+        out = _plan_chunk(m_dev, w_dev, params_dev, config, check, keep_plans)
         out = {k: np.asarray(v)[: hi - lo] for k, v in out.items()}
         res = _result(out)
         parts.append(res)

@@ -336,6 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="payload mass range [kg] (default 495 1500)")
     w.add_argument("--hinge", default="paper", choices=("paper", "physical"),
                    help="damping model planned on (default paper, eq. 10)")
+    w.add_argument("--check-dt", type=float, default=1e-3, metavar="SECONDS",
+                   help="RK4 step bound of the nonlinear check (default 0.001; 1/60 = 0.0167 "
+                   "judges the planner's own rollouts and samples the 6 s window at 60 Hz: "
+                   "about 3 times faster, residual sway within 0.001 deg)")
     w.add_argument("--evaluate", default=None, choices=SIMULATORS,
                    help="also execute each plan and its quintic in the simulator (plain 60 Hz "
                    "command): mjx (GPU) or mujoco (C, CPU)")
@@ -1069,6 +1073,8 @@ def _cmd_sweep(args) -> int:
             raise ValueError(f"--sway-deg must lie in [0, 90) deg, got {args.sway_deg}")
         if not (math.isfinite(args.sway_rate) and args.sway_rate >= 0):
             raise ValueError(f"--sway-rate must be >= 0 deg/s, got {args.sway_rate}")
+        if not (math.isfinite(args.check_dt) and 0 < args.check_dt <= 0.1):
+            raise ValueError(f"--check-dt must be a step in (0, 0.1] s, got {args.check_dt}")
         if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
             raise ValueError(f"--out must be a folder, got the file {args.out!r}")
     except ValueError as e:
@@ -1082,7 +1088,7 @@ def _cmd_sweep(args) -> int:
         n=args.n, seed=args.seed, method=args.method, steps=args.steps, dtype=args.dtype,
         chunk_size=args.chunk_size, tf_range=tuple(args.tf_range), sway_deg=args.sway_deg,
         sway_rate_deg_s=args.sway_rate, payload_kg=tuple(args.payload), hinge=args.hinge,
-        evaluate=args.evaluate, passes=args.passes, solver=args.solver,
+        evaluate=args.evaluate, passes=args.passes, solver=args.solver, check_dt=args.check_dt,
     )
     out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
     log = (lambda *a: print(*a, file=sys.stderr))

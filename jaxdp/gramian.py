@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 from jax.scipy.linalg import cho_factor, cho_solve
 
-__all__ = ["GramianSolution", "suffix_products", "solve_terminal_lq"]
+__all__ = ["GramianSolution", "suffix_products", "solve_terminal_lq", "solve_terminal_lq_fused"]
 
 
 class GramianSolution(NamedTuple):
@@ -103,13 +103,47 @@ def solve_terminal_lq(A, B, d, e, w, p, z0=None, parallel: bool = False, unroll:
     """
     phi = suffix_products(A, parallel, unroll)
     G = jnp.einsum("kij,kjl->kil", phi[1:], B)  # G_k = Phi_k B_k, (N, nx, nu)
+    return _solve_given_products(G, phi[0], d, e, w, p, z0)
+
+
+def solve_terminal_lq_fused(jacobians, xs, us, d, e, w, p, z0=None, unroll: int = 1):
+    """`solve_terminal_lq` with A_k, B_k = `jacobians(x_k, u_k)` formed inside the
+    suffix-product scan instead of taken as arrays.
+
+    Only G_k = Phi_k B_k, shape (N, nx, nu), is stored: not A, B and Phi, (N, nx, 2 nx + nu),
+    about 7 times less memory per case (12 states, 4 inputs), at the price of the
+    Jacobians being taken one step at a time on the scan's sequential path. For large
+    batches on a GPU, where the stored A, B and Phi are memory traffic.
+
+    Args:
+      jacobians: (x, u) -> (A_k (nx, nx), B_k (nx, nu)), one step's linearization.
+      xs: states linearized about, shape (N + 1, nx) or (N, nx); us: inputs (N, nu).
+      d, e, w, p, z0: as `solve_terminal_lq`.
+      unroll: unrolling of the scan.
+
+    Returns:
+      `GramianSolution`, equal to `solve_terminal_lq` on the same A, B to round-off.
+    """
+    N = us.shape[0]
+    eye = jnp.eye(xs.shape[-1], dtype=xs.dtype)
+
+    def step(phi, xu):  # phi = Phi_k: emit G_k = Phi_k B_k, carry Phi_{k-1} = Phi_k A_k
+        A_k, B_k = jacobians(*xu)
+        return phi @ A_k, phi @ B_k
+
+    phi_start, G = jax.lax.scan(step, eye, (xs[:N], us), reverse=True, unroll=unroll)
+    return _solve_given_products(G, phi_start, d, e, w, p, z0)
+
+
+def _solve_given_products(G, phi_start, d, e, w, p, z0):
+    """The minimiser (*) from G_k = Phi_k B_k (N, nx, nu) and Phi_{-1} (nx, nx)."""
     gramian = jnp.einsum("kil,kjl->ij", G, G)
     gramian = 0.5 * (gramian + gramian.T)
     r = e - jnp.einsum("kil,kl->i", G, d)
     if z0 is not None:
-        r = r + phi[0] @ z0
-    nx = A.shape[-1]
-    lhs = gramian + (w / p) * jnp.eye(nx, dtype=A.dtype)
+        r = r + phi_start @ z0
+    nx = G.shape[1]
+    lhs = gramian + (w / p) * jnp.eye(nx, dtype=G.dtype)
     lam = cho_solve(cho_factor(lhs), r)
     v = -jnp.einsum("kil,i->kl", G, lam) - d
     z_terminal = (w / p) * lam - e

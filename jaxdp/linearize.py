@@ -19,7 +19,7 @@ from .crane.dynamics import dynamics
 from .crane.params import CraneParams
 from .sim import rk4_step
 
-__all__ = ["DISCRETIZATIONS", "continuous_jacobians", "linearize"]
+__all__ = ["DISCRETIZATIONS", "continuous_jacobians", "linearize", "step_jacobians"]
 
 DISCRETIZATIONS = ("euler", "rk4")
 
@@ -44,11 +44,21 @@ def linearize(xs, us, h, params: CraneParams, discretization: str = "rk4", subst
       (A, B), shapes (N, 12, 12) and (N, 12, 4).
     """
     xs = xs[: us.shape[0]]
+    if discretization not in DISCRETIZATIONS:
+        raise ValueError(
+            f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}"
+        )
+    step = lambda x, u: step_jacobians(x, u, h, params, discretization, substeps)
+    return jax.vmap(step)(xs, us)
+
+
+def step_jacobians(x, u, h, params: CraneParams, discretization: str = "rk4",
+                   substeps: int = 1):
+    """A_k and B_k at one point (x_k, u_k), shapes (12, 12) and (12, 4); see `linearize`."""
     if discretization == "euler":
-        fx, fu = jax.vmap(continuous_jacobians, in_axes=(0, 0, None))(xs, us, params)
-        eye = jnp.eye(xs.shape[-1], dtype=xs.dtype)
-        return eye[None] + h * fx, h * fu  # eq. 35
+        fx, fu = continuous_jacobians(x, u, params)
+        return jnp.eye(x.shape[-1], dtype=x.dtype) + h * fx, h * fu  # eq. 35
     if discretization == "rk4":
-        step = lambda x, u: rk4_step(x, u, h, params, substeps)
-        return jax.vmap(jax.jacfwd(step, argnums=(0, 1)))(xs, us)
+        step = lambda x_, u_: rk4_step(x_, u_, h, params, substeps)
+        return jax.jacfwd(step, argnums=(0, 1))(x, u)
     raise ValueError(f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}")

@@ -45,14 +45,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .crane.params import CraneParams
-from .gramian import solve_terminal_lq
-from .linearize import DISCRETIZATIONS, linearize
+from .gramian import solve_terminal_lq, solve_terminal_lq_fused
+from .linearize import DISCRETIZATIONS, linearize, step_jacobians
 from .lqr import LQProblem, rollout_lq, solve_lq
 from .maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
 from .nominal import quintic_inputs
 from .sim import rk4_step, simulate
 
-__all__ = ["METHODS", "EFFORTS", "SOLVERS", "PlannerConfig", "Plan", "plan", "plan_quintic", "problem_cost"]
+__all__ = ["METHODS", "EFFORTS", "SOLVERS", "PlannerConfig", "Plan", "plan", "plan_quintic",
+           "problem_cost"]
 
 METHODS = ("lnt", "lcsi", "iterated")
 EFFORTS = ("integral", "sum")
@@ -85,6 +86,9 @@ class PlannerConfig(NamedTuple):
         depth; for long horizons on a GPU) instead of a sequential scan.
       unroll: `lax.scan` unrolling of the rollouts and recursions (fewer loop trips, a
         larger program; helps launch-bound GPU runs).
+      fused: "gramian" only (sequential): form A_k, B_k inside the suffix-product scan
+        (`jaxdp.gramian.solve_terminal_lq_fused`) instead of storing them: about 7 times
+        less memory per case in the LQ pass, for large GPU batches.
     """
 
     steps: int = 350
@@ -98,6 +102,7 @@ class PlannerConfig(NamedTuple):
     solver: str | None = None
     parallel: bool = False
     unroll: int = 1
+    fused: bool = False
 
     def validate(self) -> PlannerConfig:
         """Raise ValueError naming the offending field; return self with defaults filled in."""
@@ -129,6 +134,8 @@ class PlannerConfig(NamedTuple):
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.parallel and self.solver != "gramian":
             raise ValueError("parallel=True needs solver='gramian' (the Riccati DP is sequential)")
+        if self.fused and (self.solver != "gramian" or self.parallel):
+            raise ValueError("fused=True needs solver='gramian' and parallel=False")
         if not isinstance(self.unroll, (int, np.integer)) or self.unroll < 1:
             raise ValueError(f"unroll must be an integer >= 1, got {self.unroll!r}")
         return self
@@ -213,11 +220,19 @@ def _absolute_problem(A, B, x_goal, h, config: PlannerConfig) -> LQProblem:
     return _penalty_problem(A, B, zero_offset, -x_goal, h, config)
 
 
-def _open_loop_correction(A, B, input_offset, terminal_offset, z0, h, config: PlannerConfig):
+def _open_loop_correction(xs_hat, us_hat, input_offset, terminal_offset, z0, h, params,
+                          config: PlannerConfig):
     """The LQ pass's optimal inputs v_k for z_{k+1} = A_k z_k + B_k v_k from z_0 = `z0`
-    (the problem of `_penalty_problem`), by the configured solver."""
+    (the problem of `_penalty_problem`), A_k, B_k linearized about (xs_hat, us_hat), by the
+    configured solver."""
+    w = _effort_weight(h, config)
+    if config.fused:
+        jac = lambda x, u: step_jacobians(x, u, h, params, config.discretization,
+                                          config.substeps)
+        return solve_terminal_lq_fused(jac, xs_hat, us_hat, input_offset, terminal_offset, w,
+                                       config.penalty, z0, config.unroll).v
+    A, B = linearize(xs_hat, us_hat, h, params, config.discretization, config.substeps)
     if config.solver == "gramian":
-        w = _effort_weight(h, config)
         sol = solve_terminal_lq(A, B, input_offset, terminal_offset, w, config.penalty, z0,
                                 config.parallel, config.unroll)
         return sol.v
@@ -257,9 +272,9 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
     zero = jnp.zeros_like(x0)
 
     if config.method == "lnt":
-        A, B = lin(xbar, ubar)
         # Deviations about the nominal (eqs. 33-37) from x_1* = 0 (eq. 36).
-        dus = _open_loop_correction(A, B, ubar - ubar, xbar[-1] - x_goal, zero, h, config)
+        dus = _open_loop_correction(xbar, ubar, ubar - ubar, xbar[-1] - x_goal, zero, h, params,
+                                    config)
         us = ubar + dus
         xs = sim(us)
         cost = problem_cost(xs, us, ubar, x_goal, h, config)[None]
@@ -270,9 +285,9 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
 
         def lcsi_pass(carry, _):
             xs_hat, us_hat = carry
-            A, B = lin(xs_hat, us_hat)
             # Absolute variables (eqs. 12, 28): v = u, z = x, d = 0, e = -x_f, z_0 = x_0.
-            us = _open_loop_correction(A, B, jnp.zeros_like(us_hat), -x_goal, x0, h, config)
+            us = _open_loop_correction(xs_hat, us_hat, jnp.zeros_like(us_hat), -x_goal, x0, h,
+                                       params, config)
             xs = sim(us)
             zero_ref = jnp.zeros_like(us)
             out = (problem_cost(xs, us, zero_ref, x_goal, h, config), terminal_error(xs))
@@ -287,16 +302,16 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
 
         def gauss_newton_step(carry):
             xs_hat, us_hat, J, _, count = carry
-            A, B = lin(xs_hat, us_hat)
             # Line search over forward passes: open loop u_hat + alpha du (du from the
             # linear model, as in LNT; robust far from the optimum) and, with the Riccati
             # solver, closed loop u_hat + alpha k + K (x - x_hat) (iLQR; faster near it).
             # Keep the cheapest.
             if config.solver == "gramian":
                 dus = _open_loop_correction(
-                    A, B, us_hat - ubar, xs_hat[-1] - x_goal, zero, h, config
+                    xs_hat, us_hat, us_hat - ubar, xs_hat[-1] - x_goal, zero, h, params, config
                 )
             else:
+                A, B = lin(xs_hat, us_hat)
                 prob = _deviation_problem(A, B, xs_hat, us_hat, ubar, x_goal, h, config)
                 sol = solve_lq(prob, config.unroll)
                 _, dus = rollout_lq(sol, prob, zero, config.unroll)

@@ -54,6 +54,7 @@ class SweepSettings(NamedTuple):
     evaluate: str | None = None
     passes: int | None = None
     solver: str | None = None
+    check_dt: float = 1e-3
 
     def to_json(self) -> dict:
         d = self._asdict()
@@ -130,6 +131,8 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         raise ValueError(f"evaluate must be None, 'mujoco' or 'mjx', got {s.evaluate!r}")
     if not (isinstance(s.chunk_size, int) and s.chunk_size >= 1):
         raise ValueError(f"chunk_size must be an int >= 1, got {s.chunk_size!r}")
+    if not (isinstance(s.check_dt, (int, float)) and 0 < s.check_dt <= 0.1):
+        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {s.check_dt!r}")
     config, params = _config(s), _params(s)
     n_dev = batch_mesh(devices).devices.size
     chunk = -(-min(s.chunk_size, s.n) // n_dev) * n_dev  # as plan_batch cuts it
@@ -173,7 +176,7 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
     if start < n_chunks:
         plan_batch(scen, config, params, chunk_size=chunk, devices=devices,
                    keep_plans=bool(s.evaluate), progress=progress, on_chunk=on_chunk,
-                   start_chunk=start)
+                   start_chunk=start, check_dt=s.check_dt)
     wall = time.perf_counter() - t0
     result = load_sweep(out_dir)
     summary = _summary(result, s, times, wall, start, n_chunks, jax)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxdp
-from jaxdp.gramian import solve_terminal_lq, suffix_products
+from jaxdp.gramian import solve_terminal_lq, solve_terminal_lq_fused, suffix_products
 from jaxdp.linearize import linearize
 from jaxdp.lqr import LQProblem, rollout_lq, solve_lq
 from jaxdp.maneuvers import goal_state
@@ -57,6 +57,21 @@ def test_gramian_equals_dense_solve_and_riccati(parallel):
     np.testing.assert_allclose(sol.z_terminal, zs[-1], rtol=1e-9, atol=1e-11)
 
 
+def test_fused_gramian_equals_dense_solve():
+    """A_k, B_k formed inside the suffix-product scan (here looked up from the step's
+    linearization point, x_k = k) give the dense solution as well."""
+    A, B, d, e, z0 = _random_problem(2)
+    w, p = 0.7, 20.0
+    xs = jnp.arange(N + 1, dtype=jnp.float64)[:, None] * jnp.ones((1, NX))
+    jac = lambda x, u: (jnp.asarray(A)[x[0].astype(int)], jnp.asarray(B)[x[0].astype(int)])
+    sol = solve_terminal_lq_fused(jac, xs, jnp.zeros((N, NU)), jnp.asarray(d), jnp.asarray(e),
+                                  w, p, jnp.asarray(z0))
+    np.testing.assert_allclose(sol.v, _dense_solution(A, B, d, e, z0, w, p), rtol=1e-9,
+                               atol=1e-11)
+    ref = solve_terminal_lq(*map(jnp.asarray, (A, B, d, e)), w, p, jnp.asarray(z0))
+    np.testing.assert_allclose(sol.gramian, ref.gramian, rtol=1e-12, atol=1e-12)
+
+
 def test_suffix_products_parallel_equals_sequential_and_loop():
     A = jnp.asarray(_random_problem(1)[0])
     seq, par = suffix_products(A), suffix_products(A, parallel=True)
@@ -98,9 +113,11 @@ def test_planner_solvers_agree():
         a = jaxdp.plan(m, P, PlannerConfig(steps=120, method=method, solver="riccati"))
         b = jaxdp.plan(m, P, PlannerConfig(steps=120, method=method, solver="gramian"))
         c = jaxdp.plan(m, P, PlannerConfig(steps=120, method=method, parallel=True))
+        f = jaxdp.plan(m, P, PlannerConfig(steps=120, method=method, fused=True))
         scale = float(jnp.max(jnp.abs(a.us - a.nominal_us)))
         assert float(jnp.max(jnp.abs(a.us - b.us))) < 1e-6 * scale
         assert float(jnp.max(jnp.abs(c.us - b.us))) < 1e-9 * scale
+        assert float(jnp.max(jnp.abs(f.us - b.us))) < 1e-12 * scale
 
 
 def test_solver_config_errors():
@@ -108,5 +125,7 @@ def test_solver_config_errors():
         PlannerConfig(solver="qr").validate()
     with pytest.raises(ValueError, match="parallel=True needs solver='gramian'"):
         PlannerConfig(solver="riccati", parallel=True).validate()
+    with pytest.raises(ValueError, match="fused=True needs solver='gramian'"):
+        PlannerConfig(method="lnt", solver="riccati", fused=True).validate()
     with pytest.raises(ValueError, match="unroll must be an integer >= 1"):
         PlannerConfig(unroll=0).validate()

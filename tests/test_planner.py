@@ -70,9 +70,14 @@ def test_changing_tf_does_not_recompile():
     assert _plan_jit._cache_size() == before
 
 
-@pytest.mark.parametrize("method, passes", [("lnt", None), ("iterated", 3)])
-def test_grad_wrt_tf_matches_central_differences(method, passes):
-    cfg = jaxdp.PlannerConfig(steps=40, method=method, passes=passes, penalty=1e4)
+# The iterated method on the Euler linearization: the same chain (nominal, Jacobians, Riccati
+# DP, closed- and open-loop trial rollouts, line search) whose reverse mode compiles in half
+# the time of the RK4 step's Jacobians (~50 s against ~95 s on 2 cores); LNT covers RK4.
+@pytest.mark.parametrize("method, passes, discretization",
+                         [("lnt", None, "rk4"), ("iterated", 3, "euler")])
+def test_grad_wrt_tf_matches_central_differences(method, passes, discretization):
+    cfg = jaxdp.PlannerConfig(steps=40, method=method, passes=passes, penalty=1e4,
+                              discretization=discretization)
     base = jaxdp.maneuver("C")
 
     def terminal_sway_energy(tf):

@@ -65,3 +65,27 @@ def test_split_rollout_equals_full_state_rk4(substeps):
     np.testing.assert_allclose(split, full, rtol=0, atol=1e-12)
     unrolled = jaxdp.simulate(x0, us, 0.02, P, substeps, unroll=4)
     np.testing.assert_allclose(unrolled, split, rtol=0, atol=1e-13)
+
+
+def test_sampled_peak_reads_a_swing_between_samples():
+    """The residual sway's maximum from samples dt apart: the plain maximum under-reads the
+    amplitude by up to (w dt)^2 / 8; the parabola through each local maximum and its
+    neighbours leaves O((w dt)^4)."""
+    from jaxdp.metrics import sampled_peak
+
+    w, amp, dt = 3.0, 0.2, 1 / 60
+    worst_plain = worst_refined = 0.0
+    for phase in np.linspace(0.0, 1.0, 7):
+        t = np.arange(0.0, 6.0, dt) + phase * dt
+        a = np.abs(amp * np.exp(-0.05 * t) * np.cos(w * t + 0.3))
+        true = amp * np.exp(-0.05 * t[0]) * 1.0  # the envelope's largest swing, near t = 0
+        tt = np.linspace(t[0], t[-1], 200001)
+        true = np.max(np.abs(amp * np.exp(-0.05 * tt) * np.cos(w * tt + 0.3)))
+        worst_plain = max(worst_plain, true - a.max())
+        worst_refined = max(worst_refined, abs(float(sampled_peak(jnp.asarray(a))) - true))
+    assert worst_plain < amp * (w * dt) ** 2 / 8 * 1.01
+    assert worst_refined < amp * (w * dt) ** 4 / 8
+    assert worst_refined < worst_plain / 50
+    # Columns are separate signals; a signal that only falls keeps its first sample.
+    cols = jnp.stack([jnp.linspace(1.0, 0.0, 50), jnp.sin(jnp.linspace(0.0, 3.0, 50))], axis=1)
+    np.testing.assert_allclose(sampled_peak(cols), [1.0, 1.0], atol=1e-5)

@@ -157,3 +157,29 @@ def test_sharded_over_four_host_devices_equals_one_device():
                           env=env, cwd=ROOT, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "sharded ok (10, 30, 4)" in proc.stdout
+
+
+def test_coarse_check_matches_the_1_ms_check_and_reuses_the_planner_rollouts(cases, batch):
+    """A 60 Hz check (window sampled at 60 Hz, [0, tf] in steps <= 1/60 s) gives the 1 ms
+    check's residual sway to 1e-3 deg; where check_dt >= tf / N the planner's own rollouts
+    (plan and quintic) are judged and only the window is simulated."""
+    from jaxdp.metrics import check_steps, measure
+
+    assert check_steps(5.0, 30, 1e-3) == (167, 1200, 2)
+    assert check_steps(5.0, 350, 0.02) == (1, 300, 1)
+    fast = plan_batch(cases, CFG, chunk_size=6, keep_plans=True, progress=False,
+                      check_dt=1 / 60)
+    np.testing.assert_array_equal(fast.us, batch.us)
+    assert fast.ok.all()
+    assert np.degrees(np.abs(fast.residual_sway - batch.residual_sway)).max() < 1e-3
+    assert np.degrees(np.abs(fast.quintic_residual_sway - batch.quintic_residual_sway)).max() < 1e-2
+    # N = 60, check_dt = 0.1 s >= tf / N: measure() of the planner's rollouts, window 60 x 1.
+    cfg = CFG._replace(steps=60)
+    grid = plan_batch(cases, cfg, chunk_size=6, progress=False, check_dt=0.1)
+    sc = cases.take(2)
+    p = P._replace(m=sc.payload_mass)
+    dp = jaxdp.plan(sc.maneuver, p, cfg)
+    for xs, us, got in ((dp.xs, dp.us, grid.residual_sway[2]),
+                        (dp.nominal_xs, dp.nominal_us, grid.quintic_residual_sway[2])):
+        metrics, _ = measure(xs, us, sc.maneuver, p, hold_steps=60, hold_substeps=1)
+        np.testing.assert_allclose(got, np.asarray(metrics.residual_sway), rtol=1e-10, atol=1e-14)
