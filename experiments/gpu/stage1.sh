@@ -4,4 +4,4 @@
 #   command: bash experiments/gpu/stageN.sh; results land in $OUT.
 source experiments/gpu/setup.sh; mkdir -p $OUT
 timeout 230 python3 experiments/bench_dp.py --platform cuda --repeats 5 --json $OUT/bench_dp_gpu.json 2>&1 | grep -v "Failed to import" | tee $OUT/bench_dp_gpu.txt
-timeout 320 python3 experiments/bench_batch.py --platform cuda --dtype float32 --methods lnt --formulations riccati gramian gramian-grid --batches 1 8192 65536 --repeats 3 --json $OUT/bench_batch_gpu_lnt_f32.json 2>&1 | tee $OUT/bench_batch_gpu_lnt_f32.txt
+timeout 320 python3 experiments/bench_batch.py --platform cuda --dtype float32 --methods lnt --formulations riccati gramian gramian-grid gramian-grid-fused --batches 1 8192 65536 --repeats 3 --json $OUT/bench_batch_gpu_lnt_f32.json 2>&1 | tee $OUT/bench_batch_gpu_lnt_f32.txt
