@@ -337,9 +337,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--hinge", default="paper", choices=("paper", "physical"),
                    help="damping model planned on (default paper, eq. 10)")
     w.add_argument("--check-dt", type=float, default=1e-3, metavar="SECONDS",
-                   help="RK4 step bound of the nonlinear check (default 0.001; 1/60 = 0.0167 "
-                   "judges the planner's own rollouts and samples the 6 s window at 60 Hz: "
-                   "about 3 times faster, residual sway within 0.001 deg)")
+                   help="RK4 step bound of the nonlinear check (default 0.001); 0.02 judges "
+                   "the planner's own rollouts where tf/N <= 0.02 s and the 6 s window in 20 ms "
+                   "steps: about 5 times faster, residual sway within 5e-4 deg of the default "
+                   "on random maneuvers")
     w.add_argument("--evaluate", default=None, choices=SIMULATORS,
                    help="also execute each plan and its quintic in the simulator (plain 60 Hz "
                    "command): mjx (GPU) or mujoco (C, CPU)")
