@@ -80,9 +80,10 @@ import tempfile
 import time
 
 SOLVERS = ("jaxdp-iterated", "jaxdp-lnt", "dlqr-seq", "dlqr-par", "dlqr-par-ms")
-# also accepted: jaxdp-<method>-<solver>, e.g. jaxdp-iterated-riccati (PlannerConfig.solver)
+# also accepted: jaxdp-<method>-<solver>[-fused], e.g. jaxdp-iterated-riccati
+# (PlannerConfig.solver; -fused: PlannerConfig.fused)
 EXTRA = ("jaxdp-iterated-riccati", "jaxdp-lnt-riccati", "jaxdp-iterated-gramian",
-         "dlqr-seq-fwd", "dlqr-par-fwd", "dlqr-par-ms-fwd")  # -fwd: jacfwd dynamics Jacobians
+         "jaxdp-iterated-gramian-fused", "jaxdp-lnt-gramian-fused", "dlqr-seq-fwd", "dlqr-par-fwd", "dlqr-par-ms-fwd")  # -fwd: jacfwd dynamics Jacobians
 
 
 def parse_args(argv=None):
@@ -218,7 +219,9 @@ def jaxdp_config(solver: str, steps: int, a) -> jaxdp.PlannerConfig:
     _, method, *lq = solver.split("-")
     passes = a.passes if method == "iterated" else None
     cfg = jaxdp.PlannerConfig(steps=steps, method=method, tol=a.tol, passes=passes)
-    return cfg._replace(solver=lq[0]) if lq else cfg
+    if lq:  # -<solver>[-fused]: PlannerConfig.solver, and fused=True (A_k, B_k inside the scan)
+        cfg = cfg._replace(solver=lq[0], fused=lq[1:] == ["fused"])
+    return cfg
 
 
 def batched_fn(solver: str, steps: int, a):
