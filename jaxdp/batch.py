@@ -170,10 +170,11 @@ def plan_batch(
       start_chunk: skip the chunks before this one (resuming); their rows are NaN / status -1.
       check_dt: the nonlinear check's RK4 step is at most this [s] (`jaxdp.metrics.check_steps`;
         default 1 ms over [0, tf], as for `jaxdp plan`, and the 6 s window after tf sampled
-        every 5 ms with 2.5 ms RK4 steps). Where it is no finer than the planning grid
-        (check_dt >= tf / N with `PlannerConfig.substeps=1`) the planner's own rollouts are
+        every 5 ms with 2.5 ms RK4 steps). Where its substeps are the planner's (check_dt >=
+        tf / N with the default `PlannerConfig.substeps=1`) the planner's own rollouts are
         judged and only the window is simulated; above 5 ms the window is sampled every
-        check_dt (1/60: a 60 Hz controller's view, about 3 times cheaper than 1 ms).
+        check_dt. 0.02 at N = 350: about 5 times cheaper than 1 ms, residual sway within
+        5e-4 deg of it on random maneuvers (`experiments/check_accuracy.py`).
 
     Returns:
       `BatchResult` (NumPy arrays).

@@ -301,6 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     e.set_defaults(func=_cmd_evaluate)
 
+    from .forwarder.feedforward import COMMANDS
+
     w = sub.add_parser(
         "sweep",
         help="plan a batch of seeded random maneuvers (optionally simulate them), resumable",
@@ -342,8 +344,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "steps: about 5 times faster, residual sway within 5e-4 deg of the default "
                    "on random maneuvers")
     w.add_argument("--evaluate", default=None, choices=SIMULATORS,
-                   help="also execute each plan and its quintic in the simulator (plain 60 Hz "
-                   "command): mjx (GPU) or mujoco (C, CPU)")
+                   help="also execute each plan and its quintic in the simulator on 60 Hz servo "
+                   "commands: mjx (GPU) or mujoco (C, CPU)")
+    w.add_argument("--command", default="plain", choices=COMMANDS,
+                   help="with --evaluate: the 60 Hz command (default plain: the planned "
+                   "positions and rates, vectorized; servo-aware: corrected for the servos' lag, "
+                   "about 1 s of CPU work per plan; with --hinge physical, A, B and C at their "
+                   "minimum tf leave 0.007-0.023 deg with it against 0.29-0.60 deg plain)")
     w.add_argument("--out", metavar="DIR", default=None,
                    help="folder (default out/sweep_<N>_seed<SEED>); rerun on it to resume")
     w.add_argument("--json", metavar="FILE", default=None,
@@ -1090,6 +1097,7 @@ def _cmd_sweep(args) -> int:
         chunk_size=args.chunk_size, tf_range=tuple(args.tf_range), sway_deg=args.sway_deg,
         sway_rate_deg_s=args.sway_rate, payload_kg=tuple(args.payload), hinge=args.hinge,
         evaluate=args.evaluate, passes=args.passes, solver=args.solver, check_dt=args.check_dt,
+        command=args.command,
     )
     out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
     log = (lambda *a: print(*a, file=sys.stderr))

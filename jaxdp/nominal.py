@@ -42,6 +42,7 @@ def quintic_inputs(q0, qf, tf, steps: int):
 
 
 def quintic_peaks(q0, qf, tf):
-    """Peak |velocity| 1.875 |dq|/tf and peak |acceleration| (10/sqrt(3)) |dq|/tf^2, shape (4,) each."""
+    """Peak |velocity| 1.875 |dq|/tf and peak |acceleration| (10/sqrt(3)) |dq|/tf^2, shape
+    (4,) each."""
     dq = jnp.abs(qf - q0)
     return 1.875 * dq / tf, 10.0 / jnp.sqrt(3.0) * dq / tf**2

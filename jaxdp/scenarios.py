@@ -161,7 +161,8 @@ def stack_maneuvers(maneuvers) -> Maneuver:
     ms = [maneuver(m) if isinstance(m, str) else m for m in maneuvers]
     if not ms:
         raise ValueError("maneuvers must not be empty")
-    return Maneuver(*(jnp.stack([jnp.asarray(getattr(m, f)) for m in ms]) for f in Maneuver._fields))
+    stack = lambda f: jnp.stack([jnp.asarray(getattr(m, f)) for m in ms])
+    return Maneuver(*(stack(f) for f in Maneuver._fields))
 
 
 def grid_scenarios(

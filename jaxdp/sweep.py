@@ -10,11 +10,12 @@ end: `results.npz` (scenarios and per-case results of all chunks), `summary.json
 `histograms.png`.
 
 With `evaluate="mujoco"` or `"mjx"` each chunk's DP plans and quintics are also executed in
-the simulator (`jaxdp.forwarder.batch.execute`: plain 60 Hz command, linear interpolation,
-default servos, each case's payload), adding `sim_residual_sway` and `sim_ratio`. The
-residual window is [tf, max tf + 6 s] for every case (one duration per batch). The plain
-command leaves the execution gap (a few % of the quintic, `experiments/README.md`); the
-servo-aware command is made per maneuver on the CPU and is not used here.
+the simulator (`jaxdp.forwarder.evaluate.simulate_batch`: a 60 Hz command, linear
+interpolation, default servos, each case's payload), adding `sim_residual_sway` and
+`sim_ratio`. The residual window is [tf, max tf + 6 s] for every case (one duration per
+batch). The default plain command leaves the execution gap (a few % of the quintic,
+`experiments/README.md`); `command="servo-aware"` corrects it, at about 1 s of CPU work per
+plan (made per maneuver on the host).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class SweepSettings(NamedTuple):
     passes: int | None = None
     solver: str | None = None
     check_dt: float = 1e-3
+    command: str = "plain"
 
     def to_json(self) -> dict:
         d = self._asdict()
@@ -129,6 +131,8 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         raise ValueError(f"dtype must be 'float32' or 'float64', got {s.dtype!r}")
     if s.evaluate not in (None, "mujoco", "mjx"):
         raise ValueError(f"evaluate must be None, 'mujoco' or 'mjx', got {s.evaluate!r}")
+    if s.command not in ("plain", "servo-aware", "ilc"):
+        raise ValueError(f"command must be 'plain', 'servo-aware' or 'ilc', got {s.command!r}")
     if not (isinstance(s.chunk_size, int) and s.chunk_size >= 1):
         raise ValueError(f"chunk_size must be an int >= 1, got {s.chunk_size!r}")
     if not (isinstance(s.check_dt, (int, float)) and 0 < s.check_dt <= 0.1):
@@ -213,10 +217,10 @@ def load_sweep(out_dir: str) -> dict:
 
 
 def _simulate(scen, us, params, s: SweepSettings) -> dict:
-    """Execute a chunk's DP plans and quintics on the servos (plain command)."""
+    """Execute a chunk's DP plans and quintics on the servos (`SweepSettings.command`)."""
     from .forwarder.evaluate import simulate_batch
 
-    out = simulate_batch(scen, us, params, sim=s.evaluate)
+    out = simulate_batch(scen, us, params, sim=s.evaluate, command=s.command)
     out.pop("simulated")  # a plan that is not finite: its case's status already says so
     return out
 

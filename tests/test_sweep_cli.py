@@ -65,6 +65,7 @@ def test_other_settings_on_the_same_folder_are_refused(full, capsys):
 @pytest.mark.parametrize("argv, match", [
     (["--n", "0"], "--n must be"), (["--tf-range", "2", "1"], "--tf-range must be"),
     (["--sway-deg", "95"], "--sway-deg must lie"), (["--payload", "0", "10"], "--payload must"),
+    (["--check-dt", "0"], "--check-dt must be a step in"),
 ])  # fmt: skip
 def test_bad_input_names_the_option(argv, match, capsys):
     assert cli.main(["sweep", "--n", "4"] + argv + ["--no-progress"]) == 2
@@ -85,3 +86,14 @@ def test_sweep_with_simulator_evaluation(tmp_path):
         # The simulated quintic sways like the equations' quintic (same maneuver, same payload).
         np.testing.assert_allclose(z["sim_quintic_residual_sway"], z["quintic_residual_sway"],
                                    rtol=0.15)
+
+    # The servo-aware command (--command) narrows the execution gap the plain one leaves: the
+    # simulated DP plans sway closer to the equations' plans (median over cases and angles;
+    # measured 0.18 against 0.43 deg at this coarse N = 40).
+    aware = tmp_path / "aware"
+    argv = [a if a != str(out) else str(aware) for a in argv] + ["--command", "servo-aware"]
+    assert cli.main(argv) == 0
+    with np.load(out / "results.npz") as plain, np.load(aware / "results.npz") as z:
+        np.testing.assert_array_equal(z["residual_sway"], plain["residual_sway"])
+        gap = lambda r: np.median(np.abs(r["sim_residual_sway"] - r["residual_sway"]))
+        assert gap(z) < 0.6 * gap(plain)

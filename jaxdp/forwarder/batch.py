@@ -188,7 +188,8 @@ def mjx_executor(model, steps: int, mode: str = "linear", record_every: int = 1)
         dtype = case.x0.dtype
         kp, kv = case.kp, case.kv
         gain = mx.actuator_gainprm.astype(dtype).at[:, 0].set(kp)
-        bias = mx.actuator_biasprm.astype(dtype).at[:, 0].set(0.0).at[:, 1].set(-kp).at[:, 2].set(-kv)
+        bias = mx.actuator_biasprm.astype(dtype)
+        bias = bias.at[:, 0].set(0.0).at[:, 1].set(-kp).at[:, 2].set(-kv)
         m = mx.replace(
             body_mass=mx.body_mass.astype(dtype).at[body].set(case.payload_mass),
             dof_damping=mx.dof_damping.astype(dtype).at[v5].set(case.b5).at[v6].set(case.b6),

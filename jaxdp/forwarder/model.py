@@ -353,7 +353,8 @@ def import_mjx():
 
 
 def full_mass_matrix(model, data, out=None):
-    """The dense joint-space mass matrix M (nv, nv) of `data` (after mj_fwdPosition or mj_forward)."""
+    """The dense joint-space mass matrix M (nv, nv) of `data` (after mj_fwdPosition or
+    mj_forward)."""
     import mujoco
 
     out = np.zeros((model.nv, model.nv)) if out is None else out

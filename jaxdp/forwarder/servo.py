@@ -87,7 +87,8 @@ class ServoRollout(NamedTuple):
     diverged: bool
 
 
-def servo_model(params: CraneParams = CraneParams(), variant: str = "physical", timestep: float = 1e-3):
+def servo_model(params: CraneParams = CraneParams(), variant: str = "physical",
+                timestep: float = 1e-3):
     """The MuJoCo model (physical variant) with a position-servo actuator on each crane joint.
 
     The integrator is "implicitfast" (joint damping and the servos' kv implicit). The servo
@@ -219,14 +220,15 @@ def rollout_states(models, x0s, ctrls, nthread: int | None = None):
     # FULLPHYSICS layout: time, qpos, qvel, act, ...
     nq, nv = model.nq, model.nv
     t = np.concatenate([np.zeros((batch, 1)), state[:, :, 0]], axis=1)
-    qpos = np.concatenate([np.stack(states0)[:, None, 1 : 1 + nq], state[:, :, 1 : 1 + nq]], axis=1)
-    qvel = np.concatenate(
-        [np.stack(states0)[:, None, 1 + nq : 1 + nq + nv], state[:, :, 1 + nq : 1 + nq + nv]], axis=1
-    )
+    s0 = np.stack(states0)[:, None]
+    qpos = np.concatenate([s0[:, :, 1 : 1 + nq], state[:, :, 1 : 1 + nq]], axis=1)
+    qvel = np.concatenate([s0[:, :, 1 + nq : 1 + nq + nv], state[:, :, 1 + nq : 1 + nq + nv]],
+                          axis=1)
     x = qpos_qvel_to_state(model, qpos, qvel)
     dt = model.opt.timestep
     expected = np.arange(t.shape[1]) * dt
-    diverged = np.any(np.abs(t - expected) > 0.5 * dt, axis=1) | ~np.all(np.isfinite(x), axis=(1, 2))
+    diverged = np.any(np.abs(t - expected) > 0.5 * dt, axis=1)
+    diverged |= ~np.all(np.isfinite(x), axis=(1, 2))
     return t, x, diverged
 
 
