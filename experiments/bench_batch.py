@@ -67,7 +67,7 @@ def main(argv=None):
     ap.add_argument("--f32-cases", type=int, default=0,
                     help="also compare float32 with float64 on this many random maneuvers")
     ap.add_argument("--f32-formulations", nargs="+", default=["riccati", "gramian"],
-                    choices=("riccati", "gramian"))
+                    choices=("riccati", "gramian", "gramian-grid-fused"))
     ap.add_argument("--peak-tflops", type=float, default=None)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -166,9 +166,10 @@ def main(argv=None):
         for method, form in itertools.product(args.methods, args.f32_formulations):
             cfg = jaxdp.PlannerConfig(steps=args.steps_list[0], method=method,
                                       **overrides[form])
-            r64 = plan_batch(s64, cfg, chunk_size=256, progress=False)
+            cdt = check_dt.get(form, 1e-3)
+            r64 = plan_batch(s64, cfg, chunk_size=256, progress=False, check_dt=cdt)
             p32 = jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), params)
-            r32 = plan_batch(s32, cfg, p32, chunk_size=256, progress=False)
+            r32 = plan_batch(s32, cfg, p32, chunk_size=256, progress=False, check_dt=cdt)
             both = r64.ok & r32.ok
             d = np.degrees(np.abs(r32.residual_sway[both] - r64.residual_sway[both]))
             q = lambda fn: float(fn(d)) if d.size else None
