@@ -338,6 +338,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="payload mass range [kg] (default 495 1500)")
     w.add_argument("--hinge", default="paper", choices=("paper", "physical"),
                    help="damping model planned on (default paper, eq. 10)")
+    w.add_argument("--fused", action="store_true",
+                   help="form A_k, B_k inside the Gramian's scan instead of storing them (LNT, "
+                   "LCSI or --solver gramian): 6-7 times less memory a case, for large GPU "
+                   "batches; faster at batch on a CPU, slower for one plan")
     w.add_argument("--check-dt", type=float, default=1e-3, metavar="SECONDS",
                    help="RK4 step bound of the nonlinear check (default 0.001); 0.02 judges "
                    "the planner's own rollouts where tf/N <= 0.02 s and the 6 s window in 20 ms "
@@ -1083,6 +1087,10 @@ def _cmd_sweep(args) -> int:
             raise ValueError(f"--sway-rate must be >= 0 deg/s, got {args.sway_rate}")
         if not (math.isfinite(args.check_dt) and 0 < args.check_dt <= 0.1):
             raise ValueError(f"--check-dt must be a step in (0, 0.1] s, got {args.check_dt}")
+        solver = args.solver or ("riccati" if args.method == "iterated" else "gramian")
+        if args.fused and solver != "gramian":
+            raise ValueError(f"--fused needs the Gramian solver (--method {args.method} uses "
+                             f"{solver}): add --solver gramian, or use --method lnt or lcsi")
         if args.out is not None and os.path.exists(args.out) and not os.path.isdir(args.out):
             raise ValueError(f"--out must be a folder, got the file {args.out!r}")
     except ValueError as e:
@@ -1097,7 +1105,7 @@ def _cmd_sweep(args) -> int:
         chunk_size=args.chunk_size, tf_range=tuple(args.tf_range), sway_deg=args.sway_deg,
         sway_rate_deg_s=args.sway_rate, payload_kg=tuple(args.payload), hinge=args.hinge,
         evaluate=args.evaluate, passes=args.passes, solver=args.solver, check_dt=args.check_dt,
-        command=args.command,
+        command=args.command, fused=args.fused,
     )
     out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
     log = (lambda *a: print(*a, file=sys.stderr))

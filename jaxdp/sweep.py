@@ -57,6 +57,7 @@ class SweepSettings(NamedTuple):
     solver: str | None = None
     check_dt: float = 1e-3
     command: str = "plain"
+    fused: bool = False
 
     def to_json(self) -> dict:
         d = self._asdict()
@@ -68,7 +69,8 @@ def _config(s: SweepSettings):
     from .planner import PlannerConfig
 
     return PlannerConfig(steps=s.steps, method=s.method, discretization=s.discretization,
-                         penalty=s.penalty, passes=s.passes, solver=s.solver).validate()
+                         penalty=s.penalty, passes=s.passes, solver=s.solver,
+                         fused=s.fused).validate()
 
 
 def _params(s: SweepSettings):

@@ -36,6 +36,21 @@ def test_summary_json_and_files(full):
     assert os.path.getsize(out / "histograms.png") > 0
 
 
+def test_fused_and_grid_check_sweep_matches_the_default(full, tmp_path):
+    """--fused (A_k, B_k inside the Gramian's scan) plans the same; --check-dt 0.1 (N = 40:
+    the planner's own rollouts, the window in 60 steps) judges them to 0.05 deg."""
+    out, s = full
+    fast = tmp_path / "fast"
+    argv = ARGS + ["--fused", "--check-dt", "0.1", "--out", str(fast), "--json", "-"]
+    assert cli.main(argv) == 0
+    with np.load(out / "results.npz") as a, np.load(fast / "results.npz") as b:
+        np.testing.assert_array_equal(a["status"], b["status"])
+        np.testing.assert_allclose(b["terminal_error"], a["terminal_error"], rtol=1e-9)
+        assert np.degrees(np.abs(b["residual_sway"] - a["residual_sway"])).max() < 0.05
+    meta = json.loads((fast / "meta.json").read_text())["settings"]
+    assert meta["fused"] is True and meta["check_dt"] == 0.1
+
+
 def test_interrupted_sweep_resumes_and_loses_nothing(full, tmp_path):
     out, s = full
     part = tmp_path / "part"
@@ -66,6 +81,7 @@ def test_other_settings_on_the_same_folder_are_refused(full, capsys):
     (["--n", "0"], "--n must be"), (["--tf-range", "2", "1"], "--tf-range must be"),
     (["--sway-deg", "95"], "--sway-deg must lie"), (["--payload", "0", "10"], "--payload must"),
     (["--check-dt", "0"], "--check-dt must be a step in"),
+    (["--fused"], "--fused needs the Gramian solver"),
 ])  # fmt: skip
 def test_bad_input_names_the_option(argv, match, capsys):
     assert cli.main(["sweep", "--n", "4"] + argv + ["--no-progress"]) == 2
