@@ -1064,6 +1064,7 @@ def _emit(args, summary: dict, table) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    from .planner import PlannerConfig
     from .sweep import SweepMismatch, SweepSettings, run_sweep
 
     try:
@@ -1087,7 +1088,7 @@ def _cmd_sweep(args) -> int:
             raise ValueError(f"--sway-rate must be >= 0 deg/s, got {args.sway_rate}")
         if not (math.isfinite(args.check_dt) and 0 < args.check_dt <= 0.1):
             raise ValueError(f"--check-dt must be a step in (0, 0.1] s, got {args.check_dt}")
-        solver = args.solver or ("riccati" if args.method == "iterated" else "gramian")
+        solver = PlannerConfig(method=args.method, solver=args.solver).validate().solver
         if args.fused and solver != "gramian":
             raise ValueError(f"--fused needs the Gramian solver (--method {args.method} uses "
                              f"{solver}): add --solver gramian, or use --method lnt or lcsi")

@@ -133,8 +133,10 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         raise ValueError(f"dtype must be 'float32' or 'float64', got {s.dtype!r}")
     if s.evaluate not in (None, "mujoco", "mjx"):
         raise ValueError(f"evaluate must be None, 'mujoco' or 'mjx', got {s.evaluate!r}")
-    if s.command not in ("plain", "servo-aware", "ilc"):
-        raise ValueError(f"command must be 'plain', 'servo-aware' or 'ilc', got {s.command!r}")
+    from .forwarder.feedforward import COMMANDS
+
+    if s.command not in COMMANDS:
+        raise ValueError(f"command must be one of {COMMANDS}, got {s.command!r}")
     if not (isinstance(s.chunk_size, int) and s.chunk_size >= 1):
         raise ValueError(f"chunk_size must be an int >= 1, got {s.chunk_size!r}")
     if not (isinstance(s.check_dt, (int, float)) and 0 < s.check_dt <= 0.1):
