@@ -44,10 +44,6 @@ def linearize(xs, us, h, params: CraneParams, discretization: str = "rk4", subst
       (A, B), shapes (N, 12, 12) and (N, 12, 4).
     """
     xs = xs[: us.shape[0]]
-    if discretization not in DISCRETIZATIONS:
-        raise ValueError(
-            f"discretization must be one of {DISCRETIZATIONS}, got {discretization!r}"
-        )
     step = lambda x, u: step_jacobians(x, u, h, params, discretization, substeps)
     return jax.vmap(step)(xs, us)
 

@@ -165,10 +165,10 @@ def check_steps(tf: float, steps: int, check_dt: float = 1e-3) -> tuple[int, int
     steps (1200 x 2 over 6 s, the default); above, one RK4 step per sample, at most check_dt
     apart (check_dt = 1/60: the 60 Hz of a controller, 360 samples).
     """
+    substeps = default_substeps(tf, steps, check_dt)
     if check_dt <= 5e-3:
-        return default_substeps(tf, steps, check_dt), 1200, 2
-    hold_steps = math.ceil(HOLD_TIME / check_dt - 1e-9)
-    return default_substeps(tf, steps, check_dt), hold_steps, 1
+        return substeps, 1200, 2
+    return substeps, math.ceil(HOLD_TIME / check_dt - 1e-9), 1
 
 
 evaluate_jit = jax.jit(
