@@ -70,6 +70,9 @@ def parse(argv=None):
     ap.add_argument("--iterations", type=int, default=None,
                     help="search: maximum gradient steps (default TFSearchSettings's)")
     ap.add_argument("--chunk-size", type=int, default=256, help="search: cases per call")
+    ap.add_argument("--check-dt", type=float, default=1e-3,
+                    help="the true-metric check's step bound [s], search and grid alike "
+                    "(default 0.001; 0.02: on the planning grid where tf/N <= 0.02)")
     ap.add_argument("--grid-chunk", type=int, default=8,
                     help="grid: cases per call (each call plans grid-chunk x G maneuvers)")
     ap.add_argument("--grid-n", type=int, default=None,
@@ -145,7 +148,8 @@ def main(argv=None):
     longest = int(np.argmax(np.asarray(T.time_bounds(scen.maneuver, params, settings).upper)))
     warm = lambda size: np.concatenate([[longest], np.arange(size - 1)]).astype(int)
     search = lambda st, sc: (lambda: T.search_tf_batch(sc, config, st, params,
-                                                       chunk_size=args.chunk_size))
+                                                       chunk_size=args.chunk_size,
+                                                       check_dt=args.check_dt))
     first = scen.take(warm(min(args.chunk_size, args.n)))
     r, s_first, s_second = timed(search(settings, scen), search(settings, first), "search")
     base = None
@@ -161,9 +165,10 @@ def main(argv=None):
     glong = int(np.argmax(tfs[:, -1]))
     warm_idx = np.concatenate([[glong], np.arange(gc - 1)]).astype(int)
     grid, g_first, g_second = timed(
-        lambda: T.tf_grid(gscen, tfs, config, settings.bounds, params, chunk_size=gc),
+        lambda: T.tf_grid(gscen, tfs, config, settings.bounds, params, chunk_size=gc,
+                          check_dt=args.check_dt),
         lambda: T.tf_grid(gscen.take(warm_idx), tfs[warm_idx], config, settings.bounds, params,
-                          chunk_size=gc, progress=False),
+                          chunk_size=gc, progress=False, check_dt=args.check_dt),
         "grid")
 
     def compare(res):
@@ -251,7 +256,8 @@ def main(argv=None):
                      "spacing": args.spacing, "planner": dict(config._asdict()),
                      "search": {k: (v._asdict() if hasattr(v, "_asdict") else v)
                                 for k, v in settings._asdict().items()},
-                     "chunk_size": args.chunk_size, "grid_chunk": args.grid_chunk},
+                     "chunk_size": args.chunk_size, "grid_chunk": args.grid_chunk,
+                     "check_dt": args.check_dt},
         "limits": {"velocity_limit": list(params.velocity_limit),
                    "acceleration_limit": list(params.acceleration_limit)},
         "machine": {"jax": jax.__version__, "backend": backend,

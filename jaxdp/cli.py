@@ -448,7 +448,12 @@ def _add_tf_search_parser(sub) -> None:
     t.add_argument("--dtype", default="float64", choices=("float64", "float32"),
                    help="array precision (default float64)")
     t.add_argument("--chunk-size", type=int, default=256,
-                   help="maneuvers per compiled call, >= 1 (default 256)")
+                   help="maneuvers per compiled call, >= 1 (default 256; on a GPU, where the "
+                   "search's sequential probes are the cost, one chunk for the whole batch)")
+    t.add_argument("--check-dt", type=float, default=1e-3, metavar="SECONDS",
+                   help="RK4 step bound of the true-metric check (default 0.001); where it is "
+                   ">= tf/N over the whole interval the planner's own rollout is judged and "
+                   "only the 6 s window simulated, in steps of it (0.02: a fraction of the cost)")
     t.add_argument("--evaluate", default=None, choices=SIMULATORS,
                    help="also execute each minimum-time plan and its quintic (same tf) in the "
                    "simulator on 60 Hz servo commands: mujoco (C, CPU) or mjx (GPU)")
@@ -1163,6 +1168,8 @@ def _tf_search_setup(args):
         raise ValueError(f"--iterations must be an integer >= 0, got {args.iterations}")
     if args.chunk_size < 1:
         raise ValueError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
+    if not (math.isfinite(args.check_dt) and 0 < args.check_dt <= 0.1):
+        raise ValueError(f"--check-dt must be a step in (0, 0.1] s, got {args.check_dt}")
     _check_output_paths(args)
     bounds = _bounds(args)
 
@@ -1220,7 +1227,7 @@ def _cmd_tf_search(args) -> int:
     t0 = time.perf_counter()
     try:
         r = tfsearch.search_tf_batch(scen, config, settings, params, chunk_size=args.chunk_size,
-                                     progress=not args.no_progress)
+                                     progress=not args.no_progress, check_dt=args.check_dt)
     except ValueError as e:
         _error(str(e))
         return EXIT_USAGE
@@ -1262,6 +1269,7 @@ def _cmd_tf_search(args) -> int:
         "discretization": config.discretization,
         "steps": config.steps,
         "passes": config.passes,
+        "check_dt": args.check_dt,
         "hinge": hinge,
         "dtype": args.dtype,
         "seed": args.seed if args.n is not None else None,

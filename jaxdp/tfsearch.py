@@ -47,6 +47,12 @@ the true metrics:
    aimed rtol / 3 past the root, the secant or bisection inside a bracket, until
    hi / lo - 1 <= `rtol` (0.1 %). The answer tf_min = hi is always verified feasible.
 
+**True metrics**: the plan re-simulated on the nonlinear model with RK4 steps of at most
+`check_dt` (1 ms by default) over [0, tf] and the 6 s residual window (`jaxdp.metrics`); where
+check_dt >= tf / N for the whole interval, the planner's own rollout is judged and only the
+window is simulated (`check_dt=0.02`: a fraction of the cost, the same residual sway to about
+5e-4 deg), as in `jaxdp.batch.plan_batch`. The search and the grid judge alike.
+
 Status per maneuver (`STATUS`): 0 converged (tf_min feasible, an infeasible tf within rtol
 below it, or tf_min at the lower bound); 1 infeasible (infeasible even at the interval's
 upper end); 2 iteration limit (out of probes: tf_min, if finite, is feasible but not proven
@@ -81,7 +87,7 @@ from .limits import (
     smooth_constraints,
 )
 from .maneuvers import Maneuver, validate_maneuver
-from .metrics import default_substeps, evaluate
+from .metrics import HOLD_TIME, check_steps, default_substeps, evaluate, measure
 from .planner import PlannerConfig, plan
 from .scenarios import Scenarios
 
@@ -294,6 +300,13 @@ def eval_substeps(tf_max: float, steps: int) -> int:
     return default_substeps(float(tf_max), steps)
 
 
+def _check_settings(tf_max: float, steps: int, check_dt) -> tuple[int, int, int]:
+    """The true-metric check's (substeps, hold_steps, hold_substeps) for steps <= check_dt."""
+    if not (isinstance(check_dt, (int, float, np.floating)) and 0 < check_dt <= 0.1):
+        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
+    return check_steps(float(tf_max), steps, float(check_dt))
+
+
 # --------------------------------------------------------------------------- constraints
 
 
@@ -304,6 +317,8 @@ def tf_constraints(
     config: PlannerConfig,
     bounds: SafetyBounds = SafetyBounds(),
     substeps: int = 10,
+    hold_steps: int = 1200,
+    hold_substeps: int = 2,
 ):
     """Plan at tf and judge it with the true metrics: (`LimitReport`, `Plan`).
 
@@ -311,16 +326,30 @@ def tf_constraints(
       tf: maneuver time [s], scalar (traced: no recompilation per tf).
       maneuver: the maneuver (its own tf is replaced); params: the crane.
       config: planner settings (static); bounds: sway and goal bounds (static).
-      substeps: RK4 substeps per step of the evaluation (static; `eval_substeps`).
+      substeps: RK4 substeps per step of the evaluation (static; `eval_substeps`). Equal to
+        `config.substeps`, the plan's own rollout is judged and only the window simulated.
+      hold_steps, hold_substeps: samples of the 6 s residual window and RK4 steps per sample
+        (static; `jaxdp.metrics.check_steps` gives all three for a step bound).
     """
     m = maneuver._replace(tf=jnp.asarray(tf, maneuver.q0.dtype))
     p = plan(m, params, config)
-    return _judge(p.us, p.finite, m, params, config, bounds, substeps), p
+    check = (substeps, hold_steps, hold_substeps)
+    return _judge(p.us, p.xs, p.finite, m, params, config, bounds, check), p
 
 
-def _judge(us, plan_finite, m, params, config, bounds, substeps):
-    """True-metric `LimitReport` of held inputs (not finite: infeasible, violation inf)."""
-    metrics, trajectory = evaluate(us, m, params, substeps=substeps)
+def _judge(us, xs, plan_finite, m, params, config, bounds, check):
+    """True-metric `LimitReport` of held inputs (not finite: infeasible, violation inf).
+
+    check = (substeps, hold_steps, hold_substeps); where substeps is the planner's, its
+    rollout `xs` is the check's and only the residual window is simulated (as `plan_batch`).
+    """
+    substeps, hold_steps, hold_substeps = check
+    if substeps == config.substeps:
+        metrics, trajectory = measure(xs, us, m, params, HOLD_TIME, hold_steps, hold_substeps,
+                                      config.unroll)
+    else:
+        metrics, trajectory = evaluate(us, m, params, substeps, HOLD_TIME, hold_steps,
+                                       hold_substeps, config.unroll)
     report = limit_report(metrics, trajectory, config.steps, params, bounds)
     finite = report.finite & plan_finite
     return report._replace(finite=finite, feasible=report.feasible & finite,
@@ -384,9 +413,9 @@ def _optimizer(settings):
     return optax.chain(optax.adam(schedule), optax.clip(settings.max_step))
 
 
-def _probe(s, m, params, config, settings, substeps, slopes: bool):
+def _probe(s, m, params, config, settings, check, slopes: bool):
     """Plan at tf = exp(s): smooth constraints g, their slopes dg / dlog tf (forward mode,
-    NaN if not `slopes`) and the plan's true-metric `LimitReport`."""
+    NaN if not `slopes`) and the plan's true-metric `LimitReport` (check as `_judge`)."""
     bounds = settings.bounds
 
     def smooth(s_):
@@ -394,15 +423,15 @@ def _probe(s, m, params, config, settings, substeps, slopes: bool):
         p = plan(mm, params, config)
         g = smooth_constraints(p.xs, p.us, mm, params, bounds, settings.temperature,
                                settings.hold_steps)
-        return g, p.us
+        return g, (p.us, p.xs)
 
     if slopes:
-        (g, us), (dg, _) = jax.jvp(smooth, (s,), (jnp.ones_like(s),))
+        (g, (us, xs)), (dg, _) = jax.jvp(smooth, (s,), (jnp.ones_like(s),))
     else:
-        g, us = smooth(s)
+        g, (us, xs) = smooth(s)
         dg = jnp.full_like(g, jnp.nan)
     finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(g))
-    report = _judge(us, finite, m._replace(tf=jnp.exp(s)), params, config, bounds, substeps)
+    report = _judge(us, xs, finite, m._replace(tf=jnp.exp(s)), params, config, bounds, check)
     return g, dg, report
 
 
@@ -502,7 +531,7 @@ def _polish_step(st: _State, t, feasible, slope, settings, log_lo, log_hi):
     return jnp.clip(r, log_lo, log_hi), step
 
 
-def _search(m, params, config, settings, substeps):
+def _search(m, params, config, settings, check):
     tb = time_bounds(m, params, settings)
     log_lo, log_hi = jnp.log(tb.lower), jnp.log(tb.upper)
     s0 = jnp.clip(jnp.log(tb.quintic), log_lo, log_hi)
@@ -513,7 +542,7 @@ def _search(m, params, config, settings, substeps):
     opt = _optimizer(settings)
     log_rtol = math.log1p(settings.rtol)
     inf = jnp.asarray(jnp.inf, dtype)
-    shapes = jax.eval_shape(lambda s_: _probe(s_, m, params, config, settings, substeps,
+    shapes = jax.eval_shape(lambda s_: _probe(s_, m, params, config, settings, check,
                                               False)[2], s0)
     empty = jax.tree.map(
         lambda v: jnp.full(v.shape, jnp.nan if v.dtype.kind == "f" else False, v.dtype), shapes
@@ -530,7 +559,7 @@ def _search(m, params, config, settings, substeps):
     )  # fmt: skip
 
     def body(st: _State) -> _State:
-        g, dg, rep = _probe(st.s, m, params, config, settings, substeps, slopes)
+        g, dg, rep = _probe(st.s, m, params, config, settings, check, slopes)
         t, v, feas = jnp.exp(st.s), rep.violation, rep.feasible
         # the true bracket: every probe counts, gradient steps included
         better = feas & (t < st.hi)
@@ -591,6 +620,7 @@ def search_tf(
     config: PlannerConfig = PlannerConfig(),
     settings: TFSearchSettings = TFSearchSettings(),
     substeps: int | None = None,
+    check_dt: float = 1e-3,
 ) -> SearchResult:
     """Minimum feasible tf of one maneuver (pure; jit and vmap it, or use `search_tf_batch`).
 
@@ -599,21 +629,25 @@ def search_tf(
       params: the crane (dynamics and actuator limits; may be traced or batched).
       config: planner settings (static); N is fixed, h = tf / N.
       settings: search settings (static).
-      substeps: RK4 substeps per plan step of the true-metric evaluation (static); default
-        `eval_substeps(settings.tf_range[1], N)` (<= 1 ms at any tf).
+      substeps: RK4 substeps per plan step of the true-metric evaluation (static), with the
+        default window (1200 samples of 2 RK4 steps); default from check_dt.
+      check_dt: the true-metric check's step bound [s] up to `settings.tf_range[1]`
+        (`jaxdp.metrics.check_steps`; 1 ms by default, as `plan_batch`).
 
     Returns:
       `SearchResult` (see the module docstring for the stages and status codes).
     """
     config = PlannerConfig(*config).validate()
     if substeps is None:
-        substeps = eval_substeps(settings.tf_range[1], config.steps)
-    return _search(maneuver, params, config, settings, substeps)
+        check = _check_settings(settings.tf_range[1], config.steps, check_dt)
+    else:
+        check = (int(substeps), 1200, 2)
+    return _search(maneuver, params, config, settings, check)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "settings", "substeps"))
-def _search_chunk(m, mass, params, config, settings, substeps):
-    one = lambda mi, wi: search_tf(mi, params._replace(m=wi), config, settings, substeps)
+@functools.partial(jax.jit, static_argnames=("config", "settings", "check"))
+def _search_chunk(m, mass, params, config, settings, check):
+    one = lambda mi, wi: _search(mi, params._replace(m=wi), config, settings, check)
     return jax.vmap(one)(m, mass)
 
 
@@ -670,6 +704,7 @@ def search_tf_batch(
     *,
     chunk_size: int = 256,
     progress: bool = True,
+    check_dt: float = 1e-3,
 ) -> SearchResult:
     """Minimum feasible tf of every case (its own tf each, vmapped, in chunks).
 
@@ -679,7 +714,15 @@ def search_tf_batch(
       config: planner settings (static); settings: search settings (static).
       params: the crane (limits; m replaced per case).
       chunk_size: cases per compiled call (the last chunk is padded, the padding dropped).
+        On a GPU the search's cost is its sequential depth (one plan and check per probe,
+        up to iterations + polish_steps probes per chunk), so one chunk for the whole batch
+        is fastest there; on the CPU the size matters little.
       progress: a tqdm progress bar over chunks on stderr.
+      check_dt: the true-metric check's step bound [s] (`jaxdp.metrics.check_steps`, as
+        `plan_batch(check_dt=...)`): 1 ms by default; where check_dt >= tf / N for every tf
+        of the interval, the planner's own rollout is judged and only the 6 s window is
+        simulated, in steps of check_dt (0.02: the 1 ms check's residual sway to about 5e-4
+        deg, `experiments/check_accuracy.py`).
 
     Returns:
       `SearchResult` of NumPy arrays with a leading axis B.
@@ -688,18 +731,18 @@ def search_tf_batch(
     settings = TFSearchSettings(*settings).validate()
     _check_scenarios(scenarios, params)
     tb = time_bounds(scenarios.maneuver, params, settings)
-    substeps = eval_substeps(float(np.max(np.asarray(tb.upper))), config.steps)
-    fn = lambda m, w: _search_chunk(m, w, params, config, settings, substeps)
+    check = _check_settings(float(np.max(np.asarray(tb.upper))), config.steps, check_dt)
+    fn = lambda m, w: _search_chunk(m, w, params, config, settings, check)
     return _run_chunks(fn, scenarios, chunk_size, progress, "tf search")
 
 
 # --------------------------------------------------------------------------- grid
 
 
-@functools.partial(jax.jit, static_argnames=("config", "bounds", "substeps"))
-def _grid_chunk(m, mass, tfs, params, config, bounds, substeps):
+@functools.partial(jax.jit, static_argnames=("config", "bounds", "check"))
+def _grid_chunk(m, mass, tfs, params, config, bounds, check):
     def point(mi, wi, tf):
-        rep, _ = tf_constraints(tf, mi, params._replace(m=wi), config, bounds, substeps)
+        rep, _ = tf_constraints(tf, mi, params._replace(m=wi), config, bounds, *check)
         return rep.violation, rep.constraints
 
     per_case = lambda mi, wi, ti: jax.vmap(lambda t: point(mi, wi, t))(ti)
@@ -760,6 +803,7 @@ def tf_grid(
     *,
     chunk_size: int = 8,
     progress: bool = True,
+    check_dt: float = 1e-3,
 ) -> GridResult:
     """Brute force: plan and judge every case at every grid tf (batched, in chunks of cases).
 
@@ -770,6 +814,7 @@ def tf_grid(
       params: the crane (limits; m replaced per case).
       chunk_size: cases per compiled call (each call plans chunk_size * G maneuvers).
       progress: a tqdm progress bar over chunks on stderr.
+      check_dt: the true-metric check's step bound [s], as for `search_tf_batch`.
 
     Returns:
       `GridResult` (NumPy arrays).
@@ -787,11 +832,11 @@ def tf_grid(
         raise ValueError("tfs must be finite and > 0 s")
     if np.any(np.diff(tfs, axis=1) <= 0):
         raise ValueError("tfs must increase along each row")
-    substeps = eval_substeps(float(tfs.max()), config.steps)
+    check = _check_settings(float(tfs.max()), config.steps, check_dt)
     dtype = np.asarray(scenarios.maneuver.q0).dtype
     cases = Scenarios(scenarios.maneuver._replace(tf=jnp.asarray(tfs, dtype)),
                       scenarios.payload_mass)
-    fn = lambda m, w: _grid_chunk(m._replace(tf=None), w, m.tf, params, config, bounds, substeps)
+    fn = lambda m, w: _grid_chunk(m._replace(tf=None), w, m.tf, params, config, bounds, check)
     viol, cons = _run_chunks(fn, cases, chunk_size, progress, f"tf grid ({tfs.shape[1]} points)")
     feasible = viol <= 0
     tf_min, tf_conn, index = grid_minimum(tfs, feasible)

@@ -158,7 +158,7 @@ def test_status_codes_on_contrived_cases(search):
     # a lift rate limit no plan can meet: the warm start (and the interval) hits the top of
     # tf_range, and every probe there is infeasible
     # (the compiled batch search of the fixture is reused: params are traced)
-    sub = T.eval_substeps(float(np.max(search.bounds.upper)), SEARCH_STEPS)
+    sub = T._check_settings(float(np.max(search.bounds.upper)), SEARCH_STEPS, 1e-3)
     cases = jax.tree.map(np.asarray, ABC)  # the types search_tf_batch passes: no recompile
     slow = P._replace(velocity_limit=(P.velocity_limit[0], 1e-4, *P.velocity_limit[2:]))
     r = T._search_chunk(cases.maneuver, cases.payload_mass, slow, LNT, SETTINGS, sub)
@@ -176,6 +176,40 @@ def test_status_codes_on_contrived_cases(search):
         T.TFSearchSettings(rtol=0.0).validate()
     # the status rule: found and closed, found only, infeasible at the top, not finite
     assert list(T.STATUS) == [0, 1, 2, 3]
+
+
+def test_check_on_the_planning_grid(search):
+    # check_dt >= tf / N everywhere: the planner's own rollout is judged, the window simulated
+    # in steps of check_dt; the same numbers as re-simulating the plan at the planner's step
+    from jaxdp.limits import limit_report
+    from jaxdp.metrics import HOLD_TIME, evaluate
+
+    check_dt = 0.05  # N = 200: tf / N <= 0.05 up to tf = 10 s, the interval's top here
+    check = T._check_settings(float(np.max(search.bounds.upper)), SEARCH_STEPS, check_dt)
+    assert check == (LNT.substeps, 120, 1)
+    m = jaxdp.maneuver("A")
+
+    @jax.jit
+    def both(tf):
+        rep, p = T.tf_constraints(tf, m, P, LNT, SETTINGS.bounds, *check)
+        mm = m._replace(tf=tf)
+        ref = limit_report(*evaluate(p.us, mm, P, LNT.substeps, HOLD_TIME, 120, 1), LNT.steps,
+                           P, SETTINGS.bounds)
+        return rep, ref
+
+    rep, ref = both(jnp.asarray(4.2))
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15), rep, ref)
+    # the search with it lands where the 1 ms check's did (its bracket is 0.1 % wide)
+    r = T.search_tf_batch(ABC, LNT, SETTINGS, P, progress=False, check_dt=check_dt)
+    np.testing.assert_array_equal(r.status, search.status)
+    np.testing.assert_allclose(r.tf_min[:2], search.tf_min[:2], rtol=3e-3)
+    np.testing.assert_allclose(r.report.residual_sway[:2], search.report.residual_sway[:2],
+                               atol=2e-3 * DEG)
+    with pytest.raises(ValueError, match="check_dt"):
+        T.search_tf_batch(ABC, LNT, SETTINGS, P, progress=False, check_dt=0.0)
+    with pytest.raises(ValueError, match="check_dt"):
+        T.tf_grid(ABC, np.array([4.0, 5.0]), LNT, SETTINGS.bounds, P, progress=False,
+                  check_dt=float("nan"))
 
 
 def test_grid_minimum_definitions():
@@ -244,7 +278,8 @@ def test_cli_tf_search_json_and_files(search, tmp_path, capsys):
     with open(s["files"]["progress_png"], "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     for argv, flag in ((["--threshold", "0"], "--threshold"), (["--threshold", "nan"],
-                       "--threshold"), (["--max-sway", "-1"], "--max-sway")):
+                       "--threshold"), (["--max-sway", "-1"], "--max-sway"),
+                       (["--check-dt", "0"], "--check-dt"), (["--check-dt", "0.5"], "--check-dt")):
         assert cli.main(["tf-search", "--maneuver", "A", *argv]) == 2
         assert flag in capsys.readouterr().err
     assert cli.main(["tf-search", "--n", "0"]) == 2
