@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import sys
 from collections.abc import Callable
 from typing import NamedTuple
@@ -40,7 +41,17 @@ from .metrics import HOLD_TIME, check_steps, evaluate, measure
 from .planner import PlannerConfig, plan
 from .scenarios import Scenarios
 
-__all__ = ["BatchResult", "STATUS", "plan_batch", "summarize", "batch_mesh"]
+__all__ = [
+    "BatchResult",
+    "STATUS",
+    "plan_batch",
+    "summarize",
+    "batch_mesh",
+    "auto_chunk_size",
+    "chunk_bytes_per_case",
+    "chunk_for_memory",
+    "free_memory_bytes",
+]
 
 #: Meaning of `BatchResult.status`.
 STATUS = {0: "ok", 1: "plan not finite", 2: "not converged", 3: "simulation not finite"}
@@ -123,6 +134,135 @@ def batch_mesh(devices=None):
     return jax.sharding.Mesh(np.array(devices), ("batch",))
 
 
+# --------------------------------------------------------------------------- chunk sizing
+
+#: `auto_chunk_size`: batches of at most this many cases a device run as one chunk, unprobed.
+AUTO_UNPROBED_PER_DEVICE = 256
+#: `auto_chunk_size`'s largest chunk a device (GPU throughput is flat beyond it).
+AUTO_MAX_PER_DEVICE = 65536
+
+
+def free_memory_bytes(device) -> int:
+    """Free memory of one device [bytes]: the allocator's limit less its use where the backend
+    reports them (GPU, TPU), else the host's available physical memory shared by the local
+    devices of that platform (the CPU)."""
+    try:
+        stats = device.memory_stats()
+    except Exception:  # not every backend reports memory
+        stats = None
+    if stats and "bytes_limit" in stats:
+        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    peers = [d for d in jax.local_devices() if d.platform == device.platform]
+    return int(avail) // max(1, len(peers))
+
+
+def chunk_for_memory(bytes_per_case: float, budget_bytes: float, n_dev: int, batch: int,
+                     max_per_device: int = AUTO_MAX_PER_DEVICE, multiple: int = 64) -> int:
+    """The largest chunk whose buffers fit `budget_bytes` on each of `n_dev` devices.
+
+    Per device floor(budget / bytes_per_case) cases, at least 1, at most `max_per_device` and
+    the batch's share ceil(batch / n_dev); below the share and above `multiple`, rounded down
+    to a multiple of it (fewer distinct shapes to compile). Returns the chunk (all devices).
+    """
+    if not (bytes_per_case > 0 and math.isfinite(bytes_per_case)):
+        raise ValueError(f"bytes_per_case must be a finite number > 0, got {bytes_per_case!r}")
+    if not (budget_bytes >= 0 and math.isfinite(budget_bytes)):
+        raise ValueError(f"budget_bytes must be a finite number >= 0, got {budget_bytes!r}")
+    share = -(-int(batch) // int(n_dev))
+    per = max(1, min(int(budget_bytes // bytes_per_case), share, int(max_per_device)))
+    if multiple < per < share:
+        per -= per % multiple
+    return per * int(n_dev)
+
+
+def chunk_bytes_per_case(
+    scenarios: Scenarios,
+    config: PlannerConfig = PlannerConfig(),
+    params: CraneParams = CraneParams(),
+    *,
+    devices=None,
+    keep_plans: bool = False,
+    check_dt: float = 1e-3,
+    probe_per_device: int = 16,
+) -> float:
+    """Device memory a case of a `plan_batch` chunk takes [bytes], from XLA's own account.
+
+    Compiles the chunk for `probe_per_device` cases a device (the first cases of
+    `scenarios`, the longest tf setting the check) and divides its buffers (`memory_analysis`:
+    temporaries, arguments and outputs, per device) by the cases a device. Fixed costs are
+    counted per case too, so the figure is an upper bound; it is proportional to the chunk
+    (LNT, N = 350, float64 on the CPU: 3.21 MB a case at 16 and at 256 cases, 0.46 MB fused).
+    """
+    config = PlannerConfig(*config).validate()
+    mesh = batch_mesh(devices)
+    n_dev = mesh.devices.size
+    probe = int(probe_per_device) * n_dev
+    check = check_steps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps, check_dt)
+    index = np.arange(probe) % scenarios.size
+    sc = scenarios.take(index)
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+    replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+    m_dev, w_dev = jax.device_put((sc.maneuver, sc.payload_mass), sharding)
+    compiled = _plan_chunk.lower(m_dev, w_dev, jax.device_put(params, replicated), config, check,
+                                 keep_plans).compile()
+    ma = compiled.memory_analysis()
+    ma = ma[0] if isinstance(ma, (list, tuple)) else ma
+    total = ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes
+    return float(total) / int(probe_per_device)
+
+
+def auto_chunk_size(
+    scenarios: Scenarios,
+    config: PlannerConfig = PlannerConfig(),
+    params: CraneParams = CraneParams(),
+    *,
+    devices=None,
+    keep_plans: bool = False,
+    check_dt: float = 1e-3,
+    memory_fraction: float = 0.5,
+    memory_bytes: float | None = None,
+    bytes_per_case: float | None = None,
+    log=None,
+) -> int:
+    """A `plan_batch` chunk size sized to the devices' free memory (`chunk_size="auto"`).
+
+    A batch of at most `AUTO_UNPROBED_PER_DEVICE` (256) cases a device is one chunk. A larger
+    one: the chunk's memory a case is measured by compiling a probe chunk
+    (`chunk_bytes_per_case`; one extra compilation) and the chunk is the largest whose
+    buffers take at most `memory_fraction` of the smallest free memory of the devices
+    (`free_memory_bytes`), at most `AUTO_MAX_PER_DEVICE` (65536) cases a device.
+
+    Args:
+      scenarios, config, params, devices, keep_plans, check_dt: as for `plan_batch`.
+      memory_fraction: the share of free memory the chunk's buffers may take, in (0, 1].
+      memory_bytes: free memory a device [bytes] instead of the measured one.
+      bytes_per_case: memory a case [bytes] instead of compiling the probe.
+      log: called with a one-line account (str), or None.
+
+    Returns:
+      the chunk size (a multiple of the device count).
+    """
+    if not (isinstance(memory_fraction, (int, float)) and 0 < memory_fraction <= 1):
+        raise ValueError(f"memory_fraction must lie in (0, 1], got {memory_fraction!r}")
+    mesh = batch_mesh(devices)
+    n_dev = mesh.devices.size
+    b = scenarios.size
+    if bytes_per_case is None and b <= AUTO_UNPROBED_PER_DEVICE * n_dev:
+        return -(-b // n_dev) * n_dev
+    if memory_bytes is None:
+        memory_bytes = min(free_memory_bytes(d) for d in mesh.devices.flat)
+    if bytes_per_case is None:
+        bytes_per_case = chunk_bytes_per_case(scenarios, config, params, devices=devices,
+                                              keep_plans=keep_plans, check_dt=check_dt)
+    chunk = chunk_for_memory(bytes_per_case, memory_fraction * memory_bytes, n_dev, b)
+    if log is not None:
+        log(f"chunk size {chunk}: {bytes_per_case / 2**20:.3g} MB a case, "
+            f"{memory_fraction:g} of {memory_bytes / 2**30:.3g} GB free a device, {n_dev} "
+            f"device{'s' if n_dev != 1 else ''}")
+    return chunk
+
+
 def _check(scenarios: Scenarios, params: CraneParams):
     if not isinstance(scenarios, Scenarios):
         raise ValueError(f"scenarios must be a jaxdp.scenarios.Scenarios, got {type(scenarios)}")
@@ -147,7 +287,7 @@ def plan_batch(
     config: PlannerConfig = PlannerConfig(),
     params: CraneParams = CraneParams(),
     *,
-    chunk_size: int = 1024,
+    chunk_size: int | str = 1024,
     devices=None,
     keep_plans: bool = False,
     progress: bool = True,
@@ -161,7 +301,8 @@ def plan_batch(
       scenarios: the batch (`random_scenarios`, `grid_scenarios`).
       config: planner settings (static); params: the crane (its m is replaced per case).
       chunk_size: cases per compiled call (at most the batch; rounded up to a multiple of the
-        device count).
+        device count), or "auto": sized to the devices' free memory (`auto_chunk_size`; for
+        a batch above 256 cases a device one extra compilation, to measure a case's memory).
       devices: devices to spread each chunk over (default all local devices).
       keep_plans: also return the plans' accelerations (B, N, 4) (memory: 16 N bytes a case
         in float32).
@@ -181,16 +322,19 @@ def plan_batch(
     """
     config = PlannerConfig(*config).validate()
     _check(scenarios, params)
+    if not (isinstance(check_dt, (int, float)) and 0 < check_dt <= 0.1):
+        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
+    if isinstance(chunk_size, str) and chunk_size == "auto":
+        chunk_size = auto_chunk_size(scenarios, config, params, devices=devices,
+                                     keep_plans=keep_plans, check_dt=check_dt)
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
-        raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
+        raise ValueError(f"chunk_size must be an int >= 1 or 'auto', got {chunk_size!r}")
     mesh = batch_mesh(devices)
     n_dev = mesh.devices.size
     b = scenarios.size
     # A batch smaller than a chunk is one chunk of its own size (no padding to chunk_size).
     chunk = -(-min(int(chunk_size), b) // n_dev) * n_dev
     n_chunks = -(-b // chunk)
-    if not (isinstance(check_dt, (int, float)) and 0 < check_dt <= 0.1):
-        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
     check = check_steps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps, check_dt)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())

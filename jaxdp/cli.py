@@ -325,9 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--solver", default=None, choices=SOLVERS, help=_SOLVER_HELP)
     w.add_argument("--dtype", default="float64", choices=("float64", "float32"),
                    help="array precision (default float64)")
-    w.add_argument("--chunk-size", type=int, default=1024,
-                   help="cases per compiled call (default 1024; rounded up to a multiple of "
-                   "the device count)")
+    w.add_argument("--chunk-size", type=_chunk_size_arg, default=1024,
+                   help="cases per compiled call, or 'auto': sized to the devices' free memory "
+                   "(one extra compilation above 256 cases a device) (default 1024; rounded up "
+                   "to a multiple of the device count)")
     w.add_argument("--tf-range", type=float, nargs=2, default=(3.0, 6.0), metavar=("LO", "HI"),
                    help="maneuver time range [s] (default 3 6)")
     w.add_argument("--sway-deg", type=float, default=20.0,
@@ -1068,6 +1069,16 @@ def _emit(args, summary: dict, table) -> int:
     return EXIT_OK
 
 
+def _chunk_size_arg(value: str):
+    """--chunk-size: an integer or 'auto' (argparse names the flag on a bad value)."""
+    if value == "auto":
+        return value
+    try:
+        return int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1 or 'auto', got {value!r}")
+
+
 def _cmd_sweep(args) -> int:
     from .planner import PlannerConfig
     from .sweep import SweepMismatch, SweepSettings, run_sweep
@@ -1075,8 +1086,9 @@ def _cmd_sweep(args) -> int:
     try:
         if args.n < 1:
             raise ValueError(f"--n must be an integer >= 1, got {args.n}")
-        if args.chunk_size < 1:
-            raise ValueError(f"--chunk-size must be an integer >= 1, got {args.chunk_size}")
+        if args.chunk_size != "auto" and args.chunk_size < 1:
+            raise ValueError(f"--chunk-size must be an integer >= 1 or 'auto', got "
+                             f"{args.chunk_size}")
         if args.steps < 2:
             raise ValueError(f"--steps must be an integer >= 2, got {args.steps}")
         if args.passes is not None and args.passes < 1:

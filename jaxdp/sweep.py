@@ -46,7 +46,7 @@ class SweepSettings(NamedTuple):
     discretization: str = "rk4"
     penalty: float = 1e6
     dtype: str = "float64"
-    chunk_size: int = 1024
+    chunk_size: int | str = 1024
     tf_range: tuple = (3.0, 6.0)
     sway_deg: float = 20.0
     sway_rate_deg_s: float = 25.0
@@ -137,23 +137,35 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
 
     if s.command not in COMMANDS:
         raise ValueError(f"command must be one of {COMMANDS}, got {s.command!r}")
-    if not (isinstance(s.chunk_size, int) and s.chunk_size >= 1):
-        raise ValueError(f"chunk_size must be an int >= 1, got {s.chunk_size!r}")
+    auto = s.chunk_size == "auto"
+    if not (auto or (isinstance(s.chunk_size, int) and s.chunk_size >= 1)):
+        raise ValueError(f"chunk_size must be an int >= 1 or 'auto', got {s.chunk_size!r}")
     if not (isinstance(s.check_dt, (int, float)) and 0 < s.check_dt <= 0.1):
         raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {s.check_dt!r}")
     config, params = _config(s), _params(s)
     n_dev = batch_mesh(devices).devices.size
-    chunk = -(-min(s.chunk_size, s.n) // n_dev) * n_dev  # as plan_batch cuts it
+    meta_path = os.path.join(out_dir, "meta.json")
+    old = None
+    if os.path.isfile(meta_path):
+        with open(meta_path) as f:
+            old = json.load(f)
+    scen = _scenarios(s)
+    if auto and old is not None and old.get("settings") == s.to_json():
+        chunk = int(old["chunk"])  # resuming: the chunks already written fix the size
+    elif auto:
+        from .batch import auto_chunk_size
+
+        chunk = auto_chunk_size(scen, config, params, devices=devices,
+                                keep_plans=bool(s.evaluate), check_dt=s.check_dt, log=log)
+    else:
+        chunk = -(-min(s.chunk_size, s.n) // n_dev) * n_dev  # as plan_batch cuts it
     n_chunks = -(-s.n // chunk)
     os.makedirs(out_dir, exist_ok=True)
     chunk_dir = os.path.join(out_dir, "chunks")
     os.makedirs(chunk_dir, exist_ok=True)
-    meta_path = os.path.join(out_dir, "meta.json")
     meta = {"settings": s.to_json(), "chunk": chunk, "n_chunks": n_chunks,
             "jaxdp_version": __version__}
-    if os.path.isfile(meta_path):
-        with open(meta_path) as f:
-            old = json.load(f)
+    if old is not None:
         if old.get("settings") != meta["settings"] or old.get("chunk") != chunk:
             diff = sorted(k for k in meta["settings"]
                           if old.get("settings", {}).get(k) != meta["settings"][k])
@@ -164,7 +176,6 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
     else:
         _write_atomic(meta_path, lambda tmp: _write_text(tmp, json.dumps(meta, indent=1)))
     start = _done_chunks(chunk_dir, n_chunks)
-    scen = _scenarios(s)
     if start:
         log(f"resuming: {start} of {n_chunks} chunks already in {chunk_dir}")
     times = []

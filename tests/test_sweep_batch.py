@@ -5,12 +5,21 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxdp
-from jaxdp.batch import STATUS, plan_batch, summarize
+from jaxdp.batch import (
+    STATUS,
+    auto_chunk_size,
+    chunk_bytes_per_case,
+    chunk_for_memory,
+    free_memory_bytes,
+    plan_batch,
+    summarize,
+)
 from jaxdp.crane.kinematics import boom_tip_position
 from jaxdp.scenarios import Scenarios, Workspace, grid_scenarios, random_scenarios
 
@@ -129,6 +138,35 @@ def test_bad_scenarios_name_the_parameter(cases):
                    CFG, progress=False)
     with pytest.raises(ValueError, match="chunk_size must be"):
         plan_batch(cases, CFG, chunk_size=0, progress=False)
+
+
+def test_chunks_sized_to_the_memory(cases, batch):
+    # the rule: per device floor(budget / bytes a case), within [1, the batch's share], rounded
+    # down to a multiple of 64 below the share
+    assert chunk_for_memory(1e6, 10.5e6, 1, 1000) == 10
+    assert chunk_for_memory(1e6, 200e6, 1, 1000) == 192
+    assert chunk_for_memory(1e6, 1e12, 2, 1001) == 2 * 501
+    assert chunk_for_memory(1e6, 0.0, 4, 1000) == 4
+    with pytest.raises(ValueError, match="bytes_per_case"):
+        chunk_for_memory(float("nan"), 1e6, 1, 10)
+    # XLA's account of a chunk: at least the plans kept (N x 4 float64 a case), and the same a
+    # case at 4 and 8 cases (the buffers grow with the chunk, fixed costs are small)
+    per4 = chunk_bytes_per_case(cases, CFG, probe_per_device=4, keep_plans=True)
+    assert CFG.steps * 4 * 8 < per4 < 50e6
+    many = random_scenarios(1000, seed=3)
+    seen = []
+    chunk = auto_chunk_size(many, CFG, bytes_per_case=per4, memory_bytes=10.5 * per4,
+                            memory_fraction=1.0, log=seen.append)
+    assert chunk == 10 and seen and "chunk size 10" in seen[0]
+    assert auto_chunk_size(many, CFG, bytes_per_case=per4, memory_bytes=1e15) == 1000
+    assert free_memory_bytes(jax.devices()[0]) > 0
+    # a batch of <= 256 cases a device is one chunk, unprobed; the result is plan_batch's
+    auto = plan_batch(cases, CFG, chunk_size="auto", keep_plans=True, progress=False)
+    np.testing.assert_array_equal(auto.us, batch.us)
+    with pytest.raises(ValueError, match="memory_fraction"):
+        auto_chunk_size(many, CFG, memory_fraction=0.0)
+    with pytest.raises(ValueError, match="chunk_size must be an int >= 1 or 'auto'"):
+        plan_batch(cases, CFG, chunk_size="big", progress=False)
 
 
 def test_sharded_over_four_host_devices_equals_one_device():

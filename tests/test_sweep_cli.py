@@ -88,6 +88,22 @@ def test_bad_input_names_the_option(argv, match, capsys):
     assert match in capsys.readouterr().err
 
 
+def test_auto_chunk_size_and_its_resume(full, tmp_path, capsys):
+    out = tmp_path / "auto"
+    argv = [a if a != "4" else "auto" for a in ARGS] + ["--out", str(out), "--json", "-"]
+    assert cli.main(argv) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["chunks"] == 1 and s["failures"] == 0  # 10 cases: one chunk, unprobed
+    with np.load(out / "results.npz") as a, np.load(full[0] / "results.npz") as b:
+        np.testing.assert_allclose(a["residual_sway"], b["residual_sway"], rtol=1e-12)
+    # run again: the chunk size recorded in meta.json is kept, nothing is planned again
+    assert cli.main(argv) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["resumed_from_chunk"] == 1 and s["planned_this_run"] == 0
+    assert cli.main(["sweep", "--n", "4", "--chunk-size", "big", "--no-progress"]) == 2
+    assert "--chunk-size" in capsys.readouterr().err
+
+
 def test_sweep_with_simulator_evaluation(tmp_path):
     pytest.importorskip("mujoco")
     out = tmp_path / "sim"
