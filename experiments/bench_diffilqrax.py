@@ -82,8 +82,10 @@ import time
 SOLVERS = ("jaxdp-iterated", "jaxdp-lnt", "dlqr-seq", "dlqr-par", "dlqr-par-ms")
 # also accepted: jaxdp-<method>-<solver>[-fused], e.g. jaxdp-iterated-riccati
 # (PlannerConfig.solver; -fused: PlannerConfig.fused)
+# -fwd: diffilqrax with jacfwd dynamics Jacobians
 EXTRA = ("jaxdp-iterated-riccati", "jaxdp-lnt-riccati", "jaxdp-iterated-gramian",
-         "jaxdp-iterated-gramian-fused", "jaxdp-lnt-gramian-fused", "dlqr-seq-fwd", "dlqr-par-fwd", "dlqr-par-ms-fwd")  # -fwd: jacfwd dynamics Jacobians
+         "jaxdp-iterated-gramian-fused", "jaxdp-lnt-gramian-fused", "dlqr-seq-fwd", "dlqr-par-fwd",
+         "dlqr-par-ms-fwd")
 
 
 def parse_args(argv=None):

@@ -97,9 +97,9 @@ def main(argv=None):
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     import numpy as np
+    import numpy_reference as nr
 
     import jaxdp
-    import numpy_reference as nr
 
     info = machine_info(jax)
     print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()), flush=True)

@@ -21,9 +21,8 @@ from __future__ import annotations
 import argparse
 
 import _common as C
-from _common import jaxdp, log
-
 import matplotlib  # noqa: E402
+from _common import jaxdp, log
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

@@ -25,7 +25,8 @@ from jaxdp.metrics import default_substeps, evaluate_jit  # noqa: E402
 
 
 def cast(tree, dtype):
-    return jax.tree.map(lambda a: jnp.asarray(a, dtype) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a, tree)
+    floating = lambda a: jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating)
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype) if floating(a) else a, tree)
 
 
 def main():
@@ -37,8 +38,10 @@ def main():
     N = args.steps
     params64 = jaxdp.CraneParams()
     rows = []
-    print(f"device {jax.devices()[0]}, jax {jax.__version__}, {platform.processor() or platform.machine()}")
-    print("| maneuver | method | p | float64 th5/th6 [deg] | float32 th5/th6 [deg] | |diff| max [deg] | float32 finite |")
+    cpu = platform.processor() or platform.machine()
+    print(f"device {jax.devices()[0]}, jax {jax.__version__}, {cpu}")
+    print("| maneuver | method | p | float64 th5/th6 [deg] | float32 th5/th6 [deg] "
+          "| |diff| max [deg] | float32 finite |")
     print("|---|---|---|---|---|---|---|")
     for name in "ABC":
         m64 = jaxdp.maneuver(name, dtype=jnp.float64)
@@ -51,15 +54,19 @@ def main():
                     plan = jaxdp.plan(cast(m64, dt), cast(params64, dt), cfg)
                     us = jnp.asarray(plan.us, jnp.float64)
                     metrics, _ = evaluate_jit(us, m64, params64, substeps=sub)
-                    res[dt.__name__] = (np.degrees(np.asarray(metrics.residual_sway)), bool(plan.finite))
+                    res[dt.__name__] = (np.degrees(np.asarray(metrics.residual_sway)),
+                                        bool(plan.finite))
                 r64, r32 = res["float64"][0], res["float32"][0]
                 diff = float(np.max(np.abs(r64 - r32)))
+                finite32 = res["float32"][1]
                 rows.append(dict(maneuver=name, method=method, penalty=p, float64_deg=r64.tolist(),
-                                 float32_deg=r32.tolist(), diff_deg=diff, float32_finite=res["float32"][1]))
-                print(f"| {name} | {method} | {p:.0e} | {r64[0]:.3g} / {r64[1]:.3g} | {r32[0]:.3g} / {r32[1]:.3g} | {diff:.3g} | {res['float32'][1]} |")
+                                 float32_deg=r32.tolist(), diff_deg=diff, float32_finite=finite32))
+                print(f"| {name} | {method} | {p:.0e} | {r64[0]:.3g} / {r64[1]:.3g} | "
+                      f"{r32[0]:.3g} / {r32[1]:.3g} | {diff:.3g} | {finite32} |")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(dict(device=str(jax.devices()[0]), jax=jax.__version__, steps=N, rows=rows), f, indent=1)
+            json.dump(dict(device=str(jax.devices()[0]), jax=jax.__version__, steps=N, rows=rows),
+                      f, indent=1)
 
 
 if __name__ == "__main__":

@@ -25,9 +25,8 @@ import argparse
 import json
 
 import _common as C
-from _common import jaxdp, log
-
 import matplotlib  # noqa: E402
+from _common import jaxdp, log
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402

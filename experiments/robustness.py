@@ -120,7 +120,8 @@ def _run(cases, sample_t, meta, args):
              "[deg] | ratio to quintic th5 / th6 |", "|---|---|---|---|---|---|"]
     for r in out:
         plan = "for 495 kg" if r["plan"] == "dp" else "for m"
-        lines.append(f"| {r['maneuver']} | {plan} | {r['payload_mass']:g} | {r['bandwidth_hz']:g} | "
+        lines.append(f"| {r['maneuver']} | {plan} | {r['payload_mass']:g} | "
+                     f"{r['bandwidth_hz']:g} | "
                      f"{r['residual_deg'][0]:.3g} / {r['residual_deg'][1]:.3g} | "
                      f"{r['ratio'][0]:.2%} / {r['ratio'][1]:.2%} |")
     (C.RESULTS / f"{name}.md").write_text("\n".join(lines) + "\n")

@@ -75,11 +75,13 @@ def main():
                 ))  # fmt: skip
     C.write_json("section4_simulator.json", dict(steps=args.steps, rows=rows, machine=C.machine()))
     lines = [
-        "| maneuver | plan | command | residual th5 / th6 [deg] | ratio th5 / th6 | paper's DP ratio |",
+        "| maneuver | plan | command | residual th5 / th6 [deg] | ratio th5 / th6 "
+        "| paper's DP ratio |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
-        paper = "" if r["plan"] == "quintic" else "< {:.0%} / < {:.0%}".format(*r["paper_ratio_bound"])
+        bound = r["paper_ratio_bound"]
+        paper = "" if r["plan"] == "quintic" else "< {:.0%} / < {:.0%}".format(*bound)
         lines.append(
             f"| {r['maneuver']} | {r['plan']} | {r['command']} | "
             f"{r['residual_deg'][0]:.3g} / {r['residual_deg'][1]:.3g} | "

@@ -43,7 +43,8 @@ def main():
     model = servo_model(P)
     t = np.arange(int(round((TF + HOLD) / DT)) + 1) * DT
     rows = []
-    print("| maneuver | plan | equations (physical hinge) th5/th6 [deg] | MuJoCo linear th5/th6 [deg] | ratio | MuJoCo hold th5/th6 [deg] | ratio |")
+    print("| maneuver | plan | equations (physical hinge) th5/th6 [deg] | MuJoCo linear th5/th6 "
+          "[deg] | ratio | MuJoCo hold th5/th6 [deg] | ratio |")
     print("|---|---|---|---|---|---|---|")
     for name in "ABC":
         m = jaxdp.maneuver(name)
@@ -57,13 +58,15 @@ def main():
         base = {}
         for label, us in plans.items():
             # On the equations of the model the simulator has (the physical hinge).
-            eq = np.degrees(np.asarray(evaluate_jit(us, m, P_hinge, substeps=default_substeps(TF, N))[0].residual_sway))
+            metrics = evaluate_jit(us, m, P_hinge, substeps=default_substeps(TF, N))[0]
+            eq = np.degrees(np.asarray(metrics.residual_sway))
             row = dict(maneuver=name, plan=label, equations_deg=eq.tolist())
             for mode in ("linear", "hold"):
                 samples = resample(us, m, 60.0, duration=TF + HOLD)
                 cmd = command_at(jnp.asarray(t), samples, mode)
                 t0 = time.perf_counter()
-                run = simulate_servo(model, np.asarray(initial_state(m)), t, np.asarray(cmd.q), np.asarray(cmd.qd))
+                run = simulate_servo(model, np.asarray(initial_state(m)), t, np.asarray(cmd.q),
+                                     np.asarray(cmd.qd))
                 res = np.degrees(np.abs(run.x[run.t >= TF][:, [8, 10]]).max(axis=0))
                 row[f"mujoco_{mode}_deg"] = res.tolist()
                 row[f"mujoco_{mode}_seconds"] = time.perf_counter() - t0
@@ -80,7 +83,8 @@ def main():
                   f"{r['ratio_hold'][0]:.3g} / {r['ratio_hold'][1]:.3g} |")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(dict(steps=N, rate_hz=60.0, timestep=DT, variant="physical", rows=rows), f, indent=1)
+            json.dump(dict(steps=N, rate_hz=60.0, timestep=DT, variant="physical", rows=rows), f,
+                      indent=1)
 
 
 if __name__ == "__main__":

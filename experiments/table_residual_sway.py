@@ -100,7 +100,8 @@ def diagnostics(cfg, maneuvers, extra_passes: int, penalties):
         me = d["model_error"]
         log(f"diag {name}: absolute-model error on the quintic at tf th5 "
             f"{me['th5_model_err_tf_deg']:.2f} deg, th6 {me['th6_model_err_tf_deg']:.2f} deg; "
-            f"LCSI+affine pass {len(aff)} ratio {aff[-1]['th5_ratio']:.2e}/{aff[-1]['th6_ratio']:.2e}")
+            f"LCSI+affine pass {len(aff)} ratio "
+            f"{aff[-1]['th5_ratio']:.2e}/{aff[-1]['th6_ratio']:.2e}")
     return out, rows
 
 

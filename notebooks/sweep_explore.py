@@ -59,7 +59,8 @@ order = np.argsort(np.where(result.ok, worst, -np.inf))[::-1][:5]
 for i in order:
     m = cases.take(i).maneuver
     print(f"case {i}: ratio {worst[i]:.3g}, tf {float(m.tf):.2f} s, "
-          f"sway0 {np.degrees(np.asarray(m.sway0)).round(1)}, payload {float(cases.payload_mass[i]):.0f} kg, "
+          f"sway0 {np.degrees(np.asarray(m.sway0)).round(1)}, "
+          f"payload {float(cases.payload_mass[i]):.0f} kg, "
           f"iterations {int(result.iterations[i])}, status {STATUS[int(result.status[i])]}")
 
 # %% [markdown]

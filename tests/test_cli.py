@@ -246,7 +246,8 @@ def test_evaluate_writes_the_commanded_60hz_trajectory(evaluated):
         np.testing.assert_allclose(z["samples_q_dp"], cmd.q, atol=1e-12)
         late = z["t"] >= s["tf"]
         # The recorded sway (every 10 ms) is within the every-step residual.
-        assert np.degrees(np.abs(z["x_dp"][late][:, 8]).max()) <= s["residual_sway_deg"]["dp"][0] + 1e-12
+        peak = np.degrees(np.abs(z["x_dp"][late][:, 8]).max())
+        assert peak <= s["residual_sway_deg"]["dp"][0] + 1e-12
     for kind in ("csv", "png", "summary"):
         assert os.path.getsize(s["files"][kind]) > 0, kind
 

@@ -25,7 +25,7 @@ P = jaxdp.CraneParams()
 Q, QD = [0, 2, 4, 6], [1, 3, 5, 7]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _quintic_plan(name, steps, tf=None):
     """plan_quintic (us, xs), computed once per case for the whole module."""
     return jaxdp.plan_quintic(jaxdp.maneuver(name, tf=tf), P, steps=steps)
@@ -127,7 +127,7 @@ def test_resample_period_not_dividing_tf_ends_at_final_position():
     assert not np.any(s.qd[-1])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _plan_and_samples():
     m = jaxdp.maneuver("C")
     us, _ = _quintic_plan("C", 350)

@@ -62,7 +62,8 @@ def test_small_angle_pendulum_frequency():
 
 
 def test_energy_balance_with_crane_still():
-    # With the crane still, mechanical energy falls at exactly the damping power b5 th5'^2 + b6 th6'^2.
+    # With the crane still, mechanical energy falls at exactly the damping power
+    # b5 th5'^2 + b6 th6'^2.
     x0 = jnp.zeros(12).at[8].set(0.5).at[10].set(-0.3).at[9].set(0.2)
     x0 = x0.at[0].set(0.4).at[2].set(0.3).at[4].set(-0.8).at[6].set(1.0)
 
@@ -84,11 +85,13 @@ def test_jacobians_against_central_differences():
     fx, fu = jax.jacfwd(jaxdp.dynamics, argnums=(0, 1))(x, u, P)
     eps = 1e-6
     fd_x = np.stack(
-        [(jaxdp.dynamics(x + eps * e, u, P) - jaxdp.dynamics(x - eps * e, u, P)) / (2 * eps) for e in jnp.eye(12)],
+        [(jaxdp.dynamics(x + eps * e, u, P) - jaxdp.dynamics(x - eps * e, u, P)) / (2 * eps)
+         for e in jnp.eye(12)],
         axis=1,
     )
     fd_u = np.stack(
-        [(jaxdp.dynamics(x, u + eps * e, P) - jaxdp.dynamics(x, u - eps * e, P)) / (2 * eps) for e in jnp.eye(4)],
+        [(jaxdp.dynamics(x, u + eps * e, P) - jaxdp.dynamics(x, u - eps * e, P)) / (2 * eps)
+         for e in jnp.eye(4)],
         axis=1,
     )
     np.testing.assert_allclose(fx, fd_x, rtol=1e-6, atol=1e-6)

@@ -65,7 +65,8 @@ def test_grapple_positions(th5, th6):
     np.testing.assert_allclose(np.linalg.norm(p_m0 - bt), P.l0, atol=1e-12)
     r = np.asarray(p_m - bt)
     l3 = P.l1 + P.l2 * np.cos(th6)
-    np.testing.assert_allclose(np.linalg.norm(r) ** 2, l3**2 + (P.l2 * np.sin(th6)) ** 2, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(r) ** 2, l3**2 + (P.l2 * np.sin(th6)) ** 2,
+                               atol=1e-12)
     # Rotating the offset back by -th1 gives eqs. 4-6.
     c, s = np.cos(-0.7), np.sin(-0.7)
     local = np.array([c * r[0] - s * r[1], s * r[0] + c * r[1], r[2]])

@@ -21,8 +21,10 @@ def test_discrete_jacobians_match_central_differences(discretization, step):
     eps = 1e-6
     for k in (0, 4, 9):
         F = lambda x, u: step(x, u, h, P)
-        fd_A = np.stack([(F(xs[k] + eps * e, us[k]) - F(xs[k] - eps * e, us[k])) / (2 * eps) for e in jnp.eye(12)], 1)
-        fd_B = np.stack([(F(xs[k], us[k] + eps * e) - F(xs[k], us[k] - eps * e)) / (2 * eps) for e in jnp.eye(4)], 1)
+        dx = lambda e: (F(xs[k] + eps * e, us[k]) - F(xs[k] - eps * e, us[k])) / (2 * eps)
+        du = lambda e: (F(xs[k], us[k] + eps * e) - F(xs[k], us[k] - eps * e)) / (2 * eps)
+        fd_A = np.stack([dx(e) for e in jnp.eye(12)], 1)
+        fd_B = np.stack([du(e) for e in jnp.eye(4)], 1)
         np.testing.assert_allclose(A[k], fd_A, rtol=1e-6, atol=1e-8)
         np.testing.assert_allclose(B[k], fd_B, rtol=1e-6, atol=1e-8)
 

@@ -20,7 +20,8 @@ def random_problem(key, N=6, nx=4, nu=2, affine=True):
     eta = jax.random.normal(ks[6], (N,))
     Ln = jax.random.normal(ks[7], (nx, nx))
     QN = Ln @ Ln.T + jnp.eye(nx)
-    return LQProblem(A, B, c, Q, R, S, y, z, eta, QN, jax.random.normal(ks[8], (nx,)), jnp.array(0.7))
+    q = jax.random.normal(ks[8], (nx,))
+    return LQProblem(A, B, c, Q, R, S, y, z, eta, QN, q, jnp.array(0.7))
 
 
 def dense_solution(prob, x0):
@@ -82,7 +83,8 @@ def test_paper_objective_eq_27_28():
     xf = jnp.array([1.0, 0.0])
     z2 = lambda *s: jnp.zeros(s)
     prob = LQProblem(A, B, z2(N, 2), z2(N, 2, 2), z2(N, 2, 1), jnp.tile(jnp.eye(1), (N, 1, 1)),
-                     z2(N, 2), z2(N, 1), z2(N), p * jnp.eye(2), -p * xf, 0.5 * p * xf @ xf)  # fmt: skip
+                     z2(N, 2), z2(N, 1), z2(N), p * jnp.eye(2), -p * xf,
+                     0.5 * p * xf @ xf)  # fmt: skip
     xs, us = rollout_lq(solve_lq(prob), prob, jnp.zeros(2))
     direct = 0.5 * jnp.sum(us**2) + 0.5 * p * jnp.sum((xs[-1] - xf) ** 2)
     _, _, cost_d = dense_solution(prob, jnp.zeros(2))

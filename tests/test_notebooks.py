@@ -19,6 +19,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXDP_TF_GRID", "24")
     monkeypatch.setenv("JAXDP_TF_N", "1")  # (the batch search reuses the compiled one)
     nb = jupytext.read(path)
-    nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    resources = {"metadata": {"path": str(tmp_path)}}
+    nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources=resources).execute()
     errors = [o for c in nb.cells for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors

@@ -17,7 +17,8 @@ def test_coupled_hinge_equations_match_mujoco_physical_variant(name):
     P = jaxdp.CraneParams()
     us = jaxdp.plan(m, P, jaxdp.PlannerConfig(steps=350, method="lnt")).us
     x0 = initial_state(m)
-    mujoco_x = simulate_prescribed(load_model("physical", P), np.asarray(x0), np.asarray(us), 0.01).x
+    model = load_model("physical", P)
+    mujoco_x = simulate_prescribed(model, np.asarray(x0), np.asarray(us), 0.01).x
     coupled = jaxdp.simulate(x0, us, 0.01, P._replace(hinge_coupling=1.0))
     paper = jaxdp.simulate(x0, us, 0.01, P)
     err = np.abs(np.degrees(np.asarray(coupled)[:, [8, 10]] - mujoco_x[:, [8, 10]])).max()

@@ -57,7 +57,8 @@ def test_effort_sum_with_scaled_penalty_is_the_same_problem():
     # eq. 27 as printed (w = 1) with p / h has the same minimiser as the h-weighted form with p.
     m, N, p = jaxdp.maneuver("C"), 60, 1e5
     a = jaxdp.plan(m, P, jaxdp.PlannerConfig(steps=N, method="lnt", penalty=p))
-    b = jaxdp.plan(m, P, jaxdp.PlannerConfig(steps=N, method="lnt", penalty=p * N / 3.5, effort="sum"))
+    b = jaxdp.plan(m, P, jaxdp.PlannerConfig(steps=N, method="lnt", penalty=p * N / 3.5,
+                                             effort="sum"))
     np.testing.assert_allclose(a.us, b.us, rtol=1e-7, atol=1e-9)
 
 

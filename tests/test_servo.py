@@ -60,7 +60,8 @@ def test_stiffer_servos_approach_prescribed_kinematics(model):
     # servo bandwidth grows (the only differences are tracking lag and the 60 Hz command).
     m = jaxdp.maneuver("A")
     us = jaxdp.plan_quintic(m, P, 350)[0]
-    exact = simulate_prescribed(load_model("physical", P), np.asarray(initial_state(m)), np.asarray(us), TF / 350)
+    exact = simulate_prescribed(load_model("physical", P), np.asarray(initial_state(m)),
+                                np.asarray(us), TF / 350)
     t = T[: int(round(TF / DT)) + 1]
     errs = []
     for bw in (2.0, 8.0):
@@ -82,7 +83,8 @@ def test_dp_plans_damp_the_sway_in_the_simulator(model):
 def test_divergence_is_flagged():
     m = jaxdp.maneuver("B")
     stiff = servo_model(P, timestep=0.02)
-    run = servo_run(stiff, m, jaxdp.plan_quintic(m, P, 350)[0], gains=ServoGains((60.0,) * 4), t=np.arange(300) * 0.02)
+    run = servo_run(stiff, m, jaxdp.plan_quintic(m, P, 350)[0], gains=ServoGains((60.0,) * 4),
+                    t=np.arange(300) * 0.02)
     assert run.diverged
 
 
@@ -94,6 +96,7 @@ def test_bad_input():
     model = servo_model(P)
     t = np.arange(10) * DT
     with pytest.raises(ValueError, match="gains"):
-        simulate_servo(model, np.zeros(12), t, np.zeros((10, 4)), np.zeros((10, 4)), ServoGains((-1.0,) * 4))
+        simulate_servo(model, np.zeros(12), t, np.zeros((10, 4)), np.zeros((10, 4)),
+                       ServoGains((-1.0,) * 4))
     with pytest.raises(ValueError, match="q_cmd and qd_cmd must have shape"):
         simulate_servo(model, np.zeros(12), t, np.zeros((9, 4)), np.zeros((10, 4)))

@@ -46,7 +46,8 @@ def test_hold_keeps_crane_still_and_sway_decays():
     x_end = jnp.zeros(12).at[1].set(0.4).at[8].set(0.1).at[2].set(0.5)
     hold = simulate_hold(x_end, 6.0, P, steps=600)
     np.testing.assert_allclose(np.asarray(hold)[:, [1, 3, 5, 7]], 0.0)
-    np.testing.assert_allclose(np.asarray(hold)[:, [0, 2, 4, 6]] - np.asarray(x_end)[[0, 2, 4, 6]], 0.0)
+    joints = [0, 2, 4, 6]
+    np.testing.assert_allclose(np.asarray(hold)[:, joints] - np.asarray(x_end)[joints], 0.0)
     amp = np.abs(hold[:, 8])
     assert amp[-100:].max() < amp[:100].max()  # the damper b5 dissipates the swing
 
