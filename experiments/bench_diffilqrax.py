@@ -115,6 +115,10 @@ def parse_args(argv=None):
                     help="jaxdp-iterated's maximum iterations (default: the library's, 8)")
     ap.add_argument("--max-batch-seconds", type=float, default=None,
                     help="skip a (solver, dtype) at larger batches once one call took longer")
+    ap.add_argument("--max-seconds", type=float, default=None,
+                    help="wall-time budget of the whole run: no (solver, batch) starts after it, "
+                    "so a run under a time limit still writes its JSON (set it ~60 s under)")
+    ap.add_argument("--deadline", type=float, default=None, help=argparse.SUPPRESS)  # internal
     ap.add_argument("--no-check", action="store_true", help="skip the agreement check")
     ap.add_argument("--out", default=None,
                     help="JSON path (default experiments/results/bench_diffilqrax_<host>.json)")
@@ -376,6 +380,9 @@ def run_dtype(a, dname: str, prefix: str):
             if solver in too_slow:
                 C.log(f"skip {solver} {dname} batch {b} (a smaller batch took too long)")
                 continue
+            if a.deadline is not None and time.time() > a.deadline:
+                C.log(f"skip {solver} {dname} batch {b} (--max-seconds spent)")
+                continue
             row, out = time_case(solver, a.steps, b, dtype, a)
             row["kkt_tol"] = None if solver.startswith("jaxdp") else a.kkt_tol
             if solver.startswith("jaxdp"):
@@ -409,6 +416,8 @@ def child_argv(a, dname: str, prefix: str) -> list:
         argv += ["--platform", a.platform]
     if a.max_batch_seconds:
         argv += ["--max-batch-seconds", repr(a.max_batch_seconds)]
+    if a.deadline is not None:
+        argv += ["--deadline", repr(a.deadline)]
     return argv
 
 
@@ -421,6 +430,8 @@ def main(a=ARGS):
             a.defect_tol = 1e-9 if f64 else 1e-5
         return run_dtype(a, a.dtype[0], a.child)
     t_start = time.perf_counter()
+    if a.max_seconds is not None:
+        a.deadline = time.time() + a.max_seconds
     kkt_default = a.kkt_tol is None
     env = dict(os.environ)
     if _PREALLOCATE is None:
@@ -430,6 +441,9 @@ def main(a=ARGS):
     rows, checks, machines, codes, cases = [], {}, {}, {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for dname in a.dtype:
+            if a.deadline is not None and time.time() > a.deadline:
+                C.log(f"skip {dname} (--max-seconds spent)")
+                continue
             kkt = a.kkt_tol if not kkt_default else (1e-4 if dname == "float64" else 1e-2)
             prefix = os.path.join(tmp, dname)
             child = argparse.Namespace(**{**vars(a), "kkt_tol": kkt})
