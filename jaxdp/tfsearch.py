@@ -76,7 +76,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .batch import progress_bar
+from .batch import batch_mesh, progress_bar
 from .crane.params import CraneParams
 from .limits import (
     CONSTRAINT_NAMES,
@@ -677,10 +677,16 @@ def _chunks(b, chunk_size):
     return chunk, -(-b // chunk)
 
 
-def _run_chunks(fn, scenarios: Scenarios, chunk_size, progress, desc):
-    """Call fn(maneuver chunk, mass chunk) on padded chunks; concatenate NumPy outputs."""
+def _run_chunks(fn, scenarios: Scenarios, chunk_size, progress, desc, devices=None):
+    """Call fn(maneuver chunk, mass chunk) on padded chunks, each spread over `devices` along
+    its batch axis (as `plan_batch`); concatenate NumPy outputs."""
     b = scenarios.size
     chunk, n_chunks = _chunks(b, chunk_size)
+    mesh = batch_mesh(devices)
+    n_dev = mesh.devices.size
+    chunk = -(-chunk // n_dev) * n_dev
+    n_chunks = -(-b // chunk)
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     bar = progress_bar(n_chunks, progress, desc)
     parts = []
     for c in range(n_chunks):
@@ -689,6 +695,8 @@ def _run_chunks(fn, scenarios: Scenarios, chunk_size, progress, desc):
         # NumPy leaves: the same (strong) types however the caller built its arrays, so
         # every call with the same shapes and settings hits one compilation
         sc = jax.tree.map(np.asarray, scenarios.take(index))
+        if n_dev > 1:
+            sc = jax.device_put(sc, sharding)
         out = fn(sc.maneuver, sc.payload_mass)
         parts.append(jax.tree.map(lambda v: np.asarray(v)[: hi - lo], out))
         bar.update(1)
@@ -705,6 +713,7 @@ def search_tf_batch(
     chunk_size: int = 256,
     progress: bool = True,
     check_dt: float = 1e-3,
+    devices=None,
 ) -> SearchResult:
     """Minimum feasible tf of every case (its own tf each, vmapped, in chunks).
 
@@ -723,6 +732,8 @@ def search_tf_batch(
         of the interval, the planner's own rollout is judged and only the 6 s window is
         simulated, in steps of check_dt (0.02: the 1 ms check's residual sway to about 5e-4
         deg, `experiments/check_accuracy.py`).
+      devices: devices to spread each chunk over along its batch axis (default all local
+        devices, as `plan_batch`; the chunk is rounded up to a multiple of their count).
 
     Returns:
       `SearchResult` of NumPy arrays with a leading axis B.
@@ -733,7 +744,7 @@ def search_tf_batch(
     tb = time_bounds(scenarios.maneuver, params, settings)
     check = _check_settings(float(np.max(np.asarray(tb.upper))), config.steps, check_dt)
     fn = lambda m, w: _search_chunk(m, w, params, config, settings, check)
-    return _run_chunks(fn, scenarios, chunk_size, progress, "tf search")
+    return _run_chunks(fn, scenarios, chunk_size, progress, "tf search", devices)
 
 
 # --------------------------------------------------------------------------- grid
@@ -804,6 +815,7 @@ def tf_grid(
     chunk_size: int = 8,
     progress: bool = True,
     check_dt: float = 1e-3,
+    devices=None,
 ) -> GridResult:
     """Brute force: plan and judge every case at every grid tf (batched, in chunks of cases).
 
@@ -815,6 +827,7 @@ def tf_grid(
       chunk_size: cases per compiled call (each call plans chunk_size * G maneuvers).
       progress: a tqdm progress bar over chunks on stderr.
       check_dt: the true-metric check's step bound [s], as for `search_tf_batch`.
+      devices: devices to spread each chunk over (default all local devices).
 
     Returns:
       `GridResult` (NumPy arrays).
@@ -837,7 +850,8 @@ def tf_grid(
     cases = Scenarios(scenarios.maneuver._replace(tf=jnp.asarray(tfs, dtype)),
                       scenarios.payload_mass)
     fn = lambda m, w: _grid_chunk(m._replace(tf=None), w, m.tf, params, config, bounds, check)
-    viol, cons = _run_chunks(fn, cases, chunk_size, progress, f"tf grid ({tfs.shape[1]} points)")
+    viol, cons = _run_chunks(fn, cases, chunk_size, progress, f"tf grid ({tfs.shape[1]} points)",
+                             devices)
     feasible = viol <= 0
     tf_min, tf_conn, index = grid_minimum(tfs, feasible)
     return GridResult(tfs, viol, feasible, cons, tf_min, tf_conn, index)

@@ -304,3 +304,45 @@ def test_cli_plan_reports_feasibility(tmp_path, capsys):
         "residual sway th5", "residual sway th6"] and s["feasibility"]["quintic"] is False
     assert cli.main(["plan", "--maneuver", "B", "--threshold", "-1"]) == 2
     assert "--threshold" in capsys.readouterr().err
+
+
+def test_search_and_grid_sharded_over_four_host_devices_equal_one_device():
+    # the grid always; the search (the same chunk runner) with JAXDP_SLOW_TESTS=1
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import jax
+        jax.config.update("jax_enable_x64", True)
+        import numpy as np, jax.numpy as jnp, jaxdp
+        from jaxdp import tfsearch as T
+        from jaxdp.scenarios import Scenarios, stack_maneuvers
+        assert len(jax.devices()) == 4, jax.devices()
+        cfg = jaxdp.PlannerConfig(steps=40, method="lnt", discretization="euler")
+        st = T.TFSearchSettings(iterations=4, polish_steps=4)
+        cases = Scenarios(stack_maneuvers("ABC"), jnp.full((3,), 495.0))
+        one = jax.devices()[:1]
+        import os
+        if os.environ.get("JAXDP_SLOW_TESTS") == "1":  # two more compilations, ~40 s
+            a = T.search_tf_batch(cases, cfg, st, progress=False, check_dt=0.05)
+            b = T.search_tf_batch(cases, cfg, st, progress=False, check_dt=0.05, devices=one)
+            np.testing.assert_array_equal(a.status, b.status)
+            np.testing.assert_allclose(a.tf_history, b.tf_history, rtol=1e-9)
+            print("search sharded ok")
+        tfs = np.array([3.0, 4.0, 5.0])
+        g = T.tf_grid(cases, tfs, cfg, st.bounds, progress=False, check_dt=0.05, chunk_size=2)
+        h = T.tf_grid(cases, tfs, cfg, st.bounds, progress=False, check_dt=0.05, devices=one,
+                      chunk_size=2)
+        np.testing.assert_allclose(g.violation, h.violation, rtol=1e-9, atol=1e-12)
+        print("sharded ok", g.violation.shape)
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
+               JAX_PLATFORMS="cpu")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, cwd=root, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "sharded ok (3, 3)" in proc.stdout
+    if os.environ.get("JAXDP_SLOW_TESTS") == "1":
+        assert "search sharded ok" in proc.stdout
