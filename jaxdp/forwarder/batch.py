@@ -251,6 +251,7 @@ def execute(
     sim: str = "mujoco",
     record_every: int = 1,
     nthread: int | None = None,
+    devices=None,
 ) -> Execution:
     """Run a batch of servo executions (see the module docstring).
 
@@ -263,6 +264,9 @@ def execute(
       mode: "linear" or "hold"; sim: "mujoco" or "mjx".
       record_every: keep every n-th state.
       nthread: C MuJoCo threads (default all cores).
+      devices: MJX: the devices to spread the cases over along the batch axis (default all
+        local devices, as `jaxdp.batch.plan_batch`; the batch is padded to a multiple of
+        their count and cut back).
 
     Returns:
       `Execution` (NumPy arrays).
@@ -283,7 +287,20 @@ def execute(
     steps = -(-(len(t) - 1) // record_every) * record_every
     fn = mjx_executor(model, steps, mode, record_every)
     dtype = jnp.asarray(0.0).dtype  # float64 under x64, else float32
-    jc = ExecutionCases(*(jnp.asarray(v, dtype) for v in c))
-    xs, peak, bad = fn(jc, jnp.asarray(sample_t, dtype))
+    from ..batch import batch_mesh
+
+    mesh = batch_mesh(devices)
+    n_dev, b = mesh.devices.size, c.x0.shape[0]
+    if n_dev > 1:  # pad with copies of the first case to a multiple of the devices, shard
+        pad = -(-b // n_dev) * n_dev - b
+        c = ExecutionCases(*(np.concatenate([v, np.repeat(v[:1], pad, axis=0)]) for v in c))
+        batch = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+        whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        jc = jax.device_put(ExecutionCases(*(np.asarray(v, dtype) for v in c)), batch)
+        st = jax.device_put(np.asarray(sample_t, dtype), whole)
+    else:
+        jc = ExecutionCases(*(jnp.asarray(v, dtype) for v in c))
+        st = jnp.asarray(sample_t, dtype)
+    xs, peak, bad = fn(jc, st)
     t_rec = np.arange(steps // record_every + 1) * record_every * model.opt.timestep
-    return Execution(t_rec, np.asarray(xs), np.asarray(peak), np.asarray(bad))
+    return Execution(t_rec, np.asarray(xs)[:b], np.asarray(peak)[:b], np.asarray(bad)[:b])
