@@ -223,6 +223,7 @@ def auto_chunk_size(
     memory_fraction: float = 0.5,
     memory_bytes: float | None = None,
     bytes_per_case: float | None = None,
+    max_per_device: int = AUTO_MAX_PER_DEVICE,
     log=None,
 ) -> int:
     """A `plan_batch` chunk size sized to the devices' free memory (`chunk_size="auto"`).
@@ -238,6 +239,7 @@ def auto_chunk_size(
       memory_fraction: the share of free memory the chunk's buffers may take, in (0, 1].
       memory_bytes: free memory a device [bytes] instead of the measured one.
       bytes_per_case: memory a case [bytes] instead of compiling the probe.
+      max_per_device: the largest chunk a device (default `AUTO_MAX_PER_DEVICE`).
       log: called with a one-line account (str), or None.
 
     Returns:
@@ -255,7 +257,8 @@ def auto_chunk_size(
     if bytes_per_case is None:
         bytes_per_case = chunk_bytes_per_case(scenarios, config, params, devices=devices,
                                               keep_plans=keep_plans, check_dt=check_dt)
-    chunk = chunk_for_memory(bytes_per_case, memory_fraction * memory_bytes, n_dev, b)
+    chunk = chunk_for_memory(bytes_per_case, memory_fraction * memory_bytes, n_dev, b,
+                             max_per_device)
     if log is not None:
         log(f"chunk size {chunk}: {bytes_per_case / 2**20:.3g} MB a case, "
             f"{memory_fraction:g} of {memory_bytes / 2**30:.3g} GB free a device, {n_dev} "

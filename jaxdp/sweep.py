@@ -155,8 +155,11 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
     elif auto:
         from .batch import auto_chunk_size
 
+        # The simulator's memory is not in the planner's probe: with an evaluation the chunk
+        # stays at most 4096 cases a device (8192 executions; bench_sim ran 16384 on an H100).
+        cap = {"max_per_device": 4096} if s.evaluate else {}
         chunk = auto_chunk_size(scen, config, params, devices=devices,
-                                keep_plans=bool(s.evaluate), check_dt=s.check_dt, log=log)
+                                keep_plans=bool(s.evaluate), check_dt=s.check_dt, log=log, **cap)
     else:
         chunk = -(-min(s.chunk_size, s.n) // n_dev) * n_dev  # as plan_batch cuts it
     n_chunks = -(-s.n // chunk)

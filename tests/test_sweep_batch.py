@@ -159,6 +159,8 @@ def test_chunks_sized_to_the_memory(cases, batch):
                             memory_fraction=1.0, log=seen.append)
     assert chunk == 10 and seen and "chunk size 10" in seen[0]
     assert auto_chunk_size(many, CFG, bytes_per_case=per4, memory_bytes=1e15) == 1000
+    assert auto_chunk_size(many, CFG, bytes_per_case=per4, memory_bytes=1e15,
+                           max_per_device=64) == 64
     assert free_memory_bytes(jax.devices()[0]) > 0
     # a batch of <= 256 cases a device is one chunk, unprobed; the result is plan_batch's
     auto = plan_batch(cases, CFG, chunk_size="auto", keep_plans=True, progress=False)
