@@ -1,9 +1,6 @@
 """Batch servo execution: MJX against C MuJoCo, per-case model parameters, input checks."""
 
 import os
-import subprocess
-import sys
-import textwrap
 
 import numpy as np
 import pytest
@@ -83,8 +80,8 @@ def test_bad_cases_are_named(model):
 
 @pytest.mark.skipif(os.environ.get("JAXDP_SLOW_TESTS") != "1",
                     reason="two MJX compilations in a subprocess, ~45 s; set JAXDP_SLOW_TESTS=1")
-def test_mjx_sharded_over_four_host_devices_equals_one_device_and_c_mujoco():
-    code = textwrap.dedent("""
+def test_mjx_sharded_over_four_host_devices_equals_one_device_and_c_mujoco(run_on_host_devices):
+    out = run_on_host_devices("""
         import jax
         jax.config.update("jax_enable_x64", True)
         import numpy as np, jaxdp
@@ -114,11 +111,5 @@ def test_mjx_sharded_over_four_host_devices_equals_one_device_and_c_mujoco():
         np.testing.assert_allclose(a.x, r.x, atol=1e-10)
         np.testing.assert_allclose(a.residual_sway, r.residual_sway, atol=1e-10)
         print("mjx sharded ok")
-    """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
-               JAX_PLATFORMS="cpu")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, cwd=root, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "mjx sharded ok" in proc.stdout
+    """, timeout=900)
+    assert "mjx sharded ok" in out

@@ -1,10 +1,5 @@
 """Batch planning (`jaxdp.batch`) and scenario generation (`jaxdp.scenarios`)."""
 
-import os
-import subprocess
-import sys
-import textwrap
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,7 +18,6 @@ from jaxdp.batch import (
 from jaxdp.crane.kinematics import boom_tip_position
 from jaxdp.scenarios import Scenarios, Workspace, grid_scenarios, random_scenarios
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CFG = jaxdp.PlannerConfig(steps=30, method="lnt")
 P = jaxdp.CraneParams()
 
@@ -171,8 +165,8 @@ def test_chunks_sized_to_the_memory(cases, batch):
         plan_batch(cases, CFG, chunk_size="big", progress=False)
 
 
-def test_sharded_over_four_host_devices_equals_one_device():
-    code = textwrap.dedent("""
+def test_sharded_over_four_host_devices_equals_one_device(run_on_host_devices):
+    out = run_on_host_devices("""
         import jax
         jax.config.update("jax_enable_x64", True)
         import numpy as np, jaxdp
@@ -191,12 +185,7 @@ def test_sharded_over_four_host_devices_equals_one_device():
         np.testing.assert_array_equal(a.status, b.status)
         print("sharded ok", a.us.shape)
     """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
-               JAX_PLATFORMS="cpu")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "sharded ok (10, 30, 4)" in proc.stdout
+    assert "sharded ok (10, 30, 4)" in out
 
 
 def test_coarse_check_matches_the_1_ms_check_and_reuses_the_planner_rollouts(cases, batch):

@@ -306,13 +306,9 @@ def test_cli_plan_reports_feasibility(tmp_path, capsys):
     assert "--threshold" in capsys.readouterr().err
 
 
-def test_search_and_grid_sharded_over_four_host_devices_equal_one_device():
+def test_search_and_grid_sharded_over_four_host_devices_equal_one_device(run_on_host_devices):
     # the grid always; the search (the same chunk runner) with JAXDP_SLOW_TESTS=1
-    import subprocess
-    import sys
-    import textwrap
-
-    code = textwrap.dedent("""
+    out = run_on_host_devices("""
         import jax
         jax.config.update("jax_enable_x64", True)
         import numpy as np, jax.numpy as jnp, jaxdp
@@ -337,12 +333,6 @@ def test_search_and_grid_sharded_over_four_host_devices_equal_one_device():
         np.testing.assert_allclose(g.violation, h.violation, rtol=1e-9, atol=1e-12)
         print("sharded ok", g.violation.shape)
     """)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
-               JAX_PLATFORMS="cpu")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, cwd=root, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "sharded ok (3, 3)" in proc.stdout
+    assert "sharded ok (3, 3)" in out
     if os.environ.get("JAXDP_SLOW_TESTS") == "1":
-        assert "search sharded ok" in proc.stdout
+        assert "search sharded ok" in out
