@@ -150,8 +150,9 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         with open(meta_path) as f:
             old = json.load(f)
     scen = _scenarios(s)
-    if auto and old is not None and old.get("settings") == s.to_json():
-        chunk = int(old["chunk"])  # resuming: the chunks already written fix the size
+    if auto and old is not None:
+        # resuming, the written chunks fix the size (other settings are refused below)
+        chunk = int(old.get("chunk", 1))
     elif auto:
         from .batch import auto_chunk_size
 

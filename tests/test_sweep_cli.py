@@ -102,6 +102,10 @@ def test_auto_chunk_size_and_its_resume(full, tmp_path, capsys):
     assert s["resumed_from_chunk"] == 1 and s["planned_this_run"] == 0
     assert cli.main(["sweep", "--n", "4", "--chunk-size", "big", "--no-progress"]) == 2
     assert "--chunk-size" in capsys.readouterr().err
+    # auto on a folder of other settings: refused at once (no probe), naming what differs
+    refused = [a if a != "4" else "auto" for a in ARGS] + ["--out", str(full[0])]
+    assert cli.main(refused) == 2
+    assert "chunk_size" in capsys.readouterr().err
 
 
 def test_sweep_with_simulator_evaluation(tmp_path):
