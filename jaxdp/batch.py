@@ -325,8 +325,7 @@ def plan_batch(
     """
     config = PlannerConfig(*config).validate()
     _check(scenarios, params)
-    if not (isinstance(check_dt, (int, float)) and 0 < check_dt <= 0.1):
-        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
+    check = check_steps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps, check_dt)
     if isinstance(chunk_size, str) and chunk_size == "auto":
         chunk_size = auto_chunk_size(scenarios, config, params, devices=devices,
                                      keep_plans=keep_plans, check_dt=check_dt)
@@ -338,7 +337,6 @@ def plan_batch(
     # A batch smaller than a chunk is one chunk of its own size (no padding to chunk_size).
     chunk = -(-min(int(chunk_size), b) // n_dev) * n_dev
     n_chunks = -(-b // chunk)
-    check = check_steps(float(np.max(np.asarray(scenarios.maneuver.tf))), config.steps, check_dt)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     replicated = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
     params_dev = jax.device_put(params, replicated)

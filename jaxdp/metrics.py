@@ -163,8 +163,12 @@ def check_steps(tf: float, steps: int, check_dt: float = 1e-3) -> tuple[int, int
     (step at most check_dt, `default_substeps`), and the residual window's samples and RK4
     steps per sample. Up to check_dt = 5 ms the window is sampled every 5 ms with 2.5 ms RK4
     steps (1200 x 2 over 6 s, the default); above, one RK4 step per sample, at most check_dt
-    apart (check_dt = 1/60: the 60 Hz of a controller, 360 samples).
+    apart (check_dt = 1/60: the 60 Hz of a controller, 360 samples). Raises ValueError
+    unless 0 < check_dt <= 0.1 s.
     """
+    if not (isinstance(check_dt, (int, float, np.floating)) and 0 < check_dt <= 0.1):
+        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
+    check_dt = float(check_dt)
     substeps = default_substeps(tf, steps, check_dt)
     if check_dt <= 5e-3:
         return substeps, 1200, 2

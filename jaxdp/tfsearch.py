@@ -300,13 +300,6 @@ def eval_substeps(tf_max: float, steps: int) -> int:
     return default_substeps(float(tf_max), steps)
 
 
-def _check_settings(tf_max: float, steps: int, check_dt) -> tuple[int, int, int]:
-    """The true-metric check's (substeps, hold_steps, hold_substeps) for steps <= check_dt."""
-    if not (isinstance(check_dt, (int, float, np.floating)) and 0 < check_dt <= 0.1):
-        raise ValueError(f"check_dt must be a step in (0, 0.1] s, got {check_dt!r}")
-    return check_steps(float(tf_max), steps, float(check_dt))
-
-
 # --------------------------------------------------------------------------- constraints
 
 
@@ -639,7 +632,7 @@ def search_tf(
     """
     config = PlannerConfig(*config).validate()
     if substeps is None:
-        check = _check_settings(settings.tf_range[1], config.steps, check_dt)
+        check = check_steps(float(settings.tf_range[1]), config.steps, check_dt)
     else:
         check = (int(substeps), 1200, 2)
     return _search(maneuver, params, config, settings, check)
@@ -670,10 +663,11 @@ def _check_scenarios(scenarios, params):
             raise ValueError(f"params.{name} must be 4 finite numbers > 0, got {v.tolist()}")
 
 
-def _chunks(b, chunk_size):
+def _chunks(b, chunk_size, n_dev=1):
+    """(chunk, number of chunks): at most the batch, rounded up to a multiple of n_dev."""
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be an int >= 1, got {chunk_size!r}")
-    chunk = min(int(chunk_size), b)
+    chunk = -(-min(int(chunk_size), b) // n_dev) * n_dev
     return chunk, -(-b // chunk)
 
 
@@ -681,11 +675,9 @@ def _run_chunks(fn, scenarios: Scenarios, chunk_size, progress, desc, devices=No
     """Call fn(maneuver chunk, mass chunk) on padded chunks, each spread over `devices` along
     its batch axis (as `plan_batch`); concatenate NumPy outputs."""
     b = scenarios.size
-    chunk, n_chunks = _chunks(b, chunk_size)
     mesh = batch_mesh(devices)
     n_dev = mesh.devices.size
-    chunk = -(-chunk // n_dev) * n_dev
-    n_chunks = -(-b // chunk)
+    chunk, n_chunks = _chunks(b, chunk_size, n_dev)
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
     bar = progress_bar(n_chunks, progress, desc)
     parts = []
@@ -742,7 +734,7 @@ def search_tf_batch(
     settings = TFSearchSettings(*settings).validate()
     _check_scenarios(scenarios, params)
     tb = time_bounds(scenarios.maneuver, params, settings)
-    check = _check_settings(float(np.max(np.asarray(tb.upper))), config.steps, check_dt)
+    check = check_steps(float(np.max(np.asarray(tb.upper))), config.steps, check_dt)
     fn = lambda m, w: _search_chunk(m, w, params, config, settings, check)
     return _run_chunks(fn, scenarios, chunk_size, progress, "tf search", devices)
 
@@ -845,7 +837,7 @@ def tf_grid(
         raise ValueError("tfs must be finite and > 0 s")
     if np.any(np.diff(tfs, axis=1) <= 0):
         raise ValueError("tfs must increase along each row")
-    check = _check_settings(float(tfs.max()), config.steps, check_dt)
+    check = check_steps(float(tfs.max()), config.steps, check_dt)
     dtype = np.asarray(scenarios.maneuver.q0).dtype
     cases = Scenarios(scenarios.maneuver._replace(tf=jnp.asarray(tfs, dtype)),
                       scenarios.payload_mass)

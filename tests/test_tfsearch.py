@@ -17,6 +17,7 @@ import pytest
 import jaxdp
 from jaxdp import cli
 from jaxdp import tfsearch as T
+from jaxdp.metrics import check_steps
 from jaxdp.scenarios import Scenarios, stack_maneuvers
 
 P = jaxdp.CraneParams()
@@ -158,7 +159,7 @@ def test_status_codes_on_contrived_cases(search):
     # a lift rate limit no plan can meet: the warm start (and the interval) hits the top of
     # tf_range, and every probe there is infeasible
     # (the compiled batch search of the fixture is reused: params are traced)
-    sub = T._check_settings(float(np.max(search.bounds.upper)), SEARCH_STEPS, 1e-3)
+    sub = check_steps(float(np.max(search.bounds.upper)), SEARCH_STEPS, 1e-3)
     cases = jax.tree.map(np.asarray, ABC)  # the types search_tf_batch passes: no recompile
     slow = P._replace(velocity_limit=(P.velocity_limit[0], 1e-4, *P.velocity_limit[2:]))
     r = T._search_chunk(cases.maneuver, cases.payload_mass, slow, LNT, SETTINGS, sub)
@@ -185,7 +186,7 @@ def test_check_on_the_planning_grid(search):
     from jaxdp.metrics import HOLD_TIME, evaluate
 
     check_dt = 0.05  # N = 200: tf / N <= 0.05 up to tf = 10 s, the interval's top here
-    check = T._check_settings(float(np.max(search.bounds.upper)), SEARCH_STEPS, check_dt)
+    check = check_steps(float(np.max(search.bounds.upper)), SEARCH_STEPS, check_dt)
     assert check == (LNT.substeps, 120, 1)
     m = jaxdp.maneuver("A")
 
