@@ -1,0 +1,181 @@
+"""The RK4 step's Jacobians A_k, B_k, four ways, against `jax.jacfwd` of the full step (issue 4).
+
+On a GPU the step Jacobians are 58 % of a batch plan (`bench_phases.py`; one H100, batch
+32768). Variants, each vmapped over N steps and the batch, timed in the same process and
+checked against the baseline:
+
+* ``jacfwd full step`` (baseline, `jaxdp.linearize.step_jacobians`): 16 tangents through
+  the 12-state RK4 step, the boom-tip accelerations by a jvp of a jvp inside (eqs. 1-3);
+* ``jacfwd full step, closed-form tip``: the same step with the boom-tip acceleration of
+  eqs. 1-3 differentiated by hand (cylindrical coordinates: reach R, height Z), not by
+  nested jvps;
+* ``split, jacfwd``: the joint rows in closed form (double integrators under a held input),
+  the sway rows (4) by `jax.jacfwd` of the split step (`jaxdp.sim`'s joint stages and sway
+  RK4) with respect to (x, u);
+* ``split, jacrev``: the same sway rows by reverse mode (4 cotangents instead of 16
+  tangents);
+* ``split, jacfwd, closed-form tip``, ``split, jacrev, closed-form tip``: the split step
+  with the hand-differentiated tip.
+
+    python experiments/bench_jacobians.py --platform cuda --batches 8192 32768
+    python experiments/bench_jacobians.py --batches 1 64 --dtype float64      # CPU
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--platform", default=None)
+    ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+    ap.add_argument("--batches", type=int, nargs="+", default=[64])
+    ap.add_argument("--steps", type=int, default=350)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    if args.platform:
+        os.environ["JAX_PLATFORMS"] = args.platform
+    import jax
+
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+
+    import jaxdp
+    from jaxdp.crane.dynamics import sway_rhs
+    from jaxdp.crane.kinematics import boom_tip_velocity_acceleration
+    from jaxdp.linearize import step_jacobians
+    from jaxdp.maneuvers import initial_state
+    from jaxdp.nominal import quintic_inputs
+    from jaxdp.scenarios import random_scenarios
+    from jaxdp.sim import _joint_stages, _sway_rk4_step
+
+    dtype = jnp.dtype(args.dtype)
+    dev = jax.devices()[0]
+    n = args.steps
+    params = jax.tree.map(lambda v: jnp.asarray(v, dtype), jaxdp.CraneParams())
+    print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}, "
+          f"N = {n}", flush=True)
+
+    def tip_closed_form(q, qd, qdd, p):
+        """Boom-tip velocity and acceleration of eqs. 1-3 by hand: the tip is at
+        (R cos th1, R sin th1, Z) with reach R and height Z functions of th2, th3, d4."""
+        c1, s1 = jnp.cos(q[0]), jnp.sin(q[0])
+        c2, s2 = jnp.cos(q[1]), jnp.sin(q[1])
+        c23, s23 = jnp.cos(q[1] + q[2]), jnp.sin(q[1] + q[2])
+        e = q[3] + p.d4cte
+        w1, w2, w23, de = qd[0], qd[1], qd[1] + qd[2], qd[3]
+        a1, a2, a23, dde = qdd[0], qdd[1], qdd[1] + qdd[2], qdd[3]
+        R = -p.a1 + p.a2 * c2 - p.a3 * s23 + e * c23
+        dR = -p.a2 * s2 * w2 - p.a3 * c23 * w23 + de * c23 - e * s23 * w23
+        ddR = (-p.a2 * (c2 * w2**2 + s2 * a2) + p.a3 * (s23 * w23**2 - c23 * a23)
+               + dde * c23 - 2.0 * de * s23 * w23 - e * (c23 * w23**2 + s23 * a23))
+        dZ = p.a2 * c2 * w2 - p.a3 * s23 * w23 + de * s23 + e * c23 * w23
+        ddZ = (p.a2 * (-s2 * w2**2 + c2 * a2) - p.a3 * (c23 * w23**2 + s23 * a23)
+               + dde * s23 + 2.0 * de * c23 * w23 + e * (-s23 * w23**2 + c23 * a23))
+        radial, tangential = ddR - R * w1**2, R * a1 + 2.0 * dR * w1
+        vel = jnp.stack([c1 * dR - s1 * R * w1, s1 * dR + c1 * R * w1, dZ])
+        acc = jnp.stack([c1 * radial - s1 * tangential, s1 * radial + c1 * tangential, ddZ])
+        return vel, acc
+
+    def forcing(q, qd, u, p, closed):
+        tip = tip_closed_form if closed else boom_tip_velocity_acceleration
+        _, acc = tip(q, qd, u, p)
+        return jnp.stack([jnp.cos(q[0]), jnp.sin(q[0]), qd[0], u[0], acc[0], acc[1], acc[2],
+                          qd[1] + qd[2]])
+
+    def sway_step(x, u, h, p, closed):
+        q, qd, s = x[jnp.array([0, 2, 4, 6])], x[jnp.array([1, 3, 5, 7])], x[8:]
+        qs, qds = _joint_stages(q, qd, u, h)
+        f = jax.vmap(lambda a, b: forcing(a, b, u, p, closed))(qs, qds)
+        return _sway_rk4_step(s, f, h, p)
+
+    def split_jacobians(x, u, h, p, mode, closed):
+        jac = jax.jacfwd if mode == "fwd" else jax.jacrev
+        As, Bs = jac(lambda x_, u_: sway_step(x_, u_, h, p, closed), argnums=(0, 1))(x, u)
+        block_a = jnp.array([[1.0, 0.0], [0.0, 1.0]], x.dtype) + h * jnp.array(
+            [[0.0, 1.0], [0.0, 0.0]], x.dtype)
+        A = jnp.zeros((12, 12), x.dtype)
+        B = jnp.zeros((12, 4), x.dtype)
+        for i in range(4):  # each actuated joint: (q, qd) -> (q + h qd + h^2/2 u, qd + h u)
+            A = A.at[2 * i:2 * i + 2, 2 * i:2 * i + 2].set(block_a)
+            B = B.at[2 * i, i].set(0.5 * h * h).at[2 * i + 1, i].set(h)
+        return A.at[8:].set(As), B.at[8:].set(Bs)
+
+    def full_step(x, u, h, p):
+        """`jaxdp.sim.rk4_step` on eqs. 10-11 with the closed-form boom-tip acceleration."""
+        def f(x_):
+            q, qd, s = x_[jnp.array([0, 2, 4, 6])], x_[jnp.array([1, 3, 5, 7])], x_[8:]
+            th5dd, th6dd = sway_rhs(s, forcing(q, qd, u, p, True), p)
+            return jnp.stack([x_[1], u[0], x_[3], u[1], x_[5], u[2], x_[7], u[3],
+                              x_[9], th5dd, x_[11], th6dd])
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    variants = {
+        "jacfwd full step (baseline)": lambda x, u, h: step_jacobians(x, u, h, params),
+        "jacfwd full step, closed-form tip": lambda x, u, h: jax.jacfwd(
+            lambda x_, u_: full_step(x_, u_, h, params), argnums=(0, 1))(x, u),
+        "split, jacfwd": lambda x, u, h: split_jacobians(x, u, h, params, "fwd", False),
+        "split, jacrev": lambda x, u, h: split_jacobians(x, u, h, params, "rev", False),
+        "split, jacfwd, closed-form tip": lambda x, u, h: split_jacobians(x, u, h, params,
+                                                                          "fwd", True),
+        "split, jacrev, closed-form tip": lambda x, u, h: split_jacobians(x, u, h, params,
+                                                                          "rev", True),
+    }
+
+    @jax.jit
+    def nominal(m):
+        x0 = jax.vmap(initial_state)(m)
+        us = jax.vmap(lambda a, b, c: quintic_inputs(a, b, c, n))(m.q0, m.qf, m.tf)
+        h = m.tf / n
+        xs = jax.vmap(lambda x, u, hh: jaxdp.simulate(x, u, hh, params))(x0, us, h)[:, :-1]
+        return xs, us, h
+
+    rows = []
+    print("| batch | variant | first call s | ms a call | Jacobians/s | max abs diff A, B |")
+    print("|---|---|---|---|---|---|")
+    for b in args.batches:
+        m = random_scenarios(b, seed=0, dtype=dtype).maneuver
+        xs, us, h = jax.block_until_ready(nominal(m))
+        ref = None
+        for name, fn in variants.items():
+            f = jax.jit(jax.vmap(lambda xk, uk, hh, fn=fn: jax.vmap(
+                lambda x, u: fn(x, u, hh))(xk, uk)))
+            t0 = time.perf_counter()
+            out = jax.block_until_ready(f(xs, us, h))
+            first = time.perf_counter() - t0
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                jax.block_until_ready(f(xs, us, h))
+                times.append(time.perf_counter() - t0)
+            call = statistics.median(times)
+            if ref is None:
+                ref = out
+            diff = max(float(jnp.abs(out[0] - ref[0]).max()), float(jnp.abs(out[1] - ref[1]).max()))
+            rows.append(dict(batch=b, variant=name, first_s=first, call_ms=call * 1e3,
+                             jacobians_per_second=b * n / call, max_diff=diff))
+            print(f"| {b} | {name} | {first:.2f} | {call * 1e3:.4g} | {b * n / call:.4g} "
+                  f"| {diff:.1e} |", flush=True)
+            if args.json:
+                with open(args.json, "w") as fh:
+                    json.dump(dict(device=f"{dev.platform} ({dev.device_kind})",
+                                   jax=jax.__version__, dtype=args.dtype, steps=n, rows=rows),
+                              fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
