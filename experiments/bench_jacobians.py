@@ -1,21 +1,20 @@
-"""The RK4 step's Jacobians A_k, B_k, four ways, against `jax.jacfwd` of the full step (issue 4).
+"""The RK4 step's Jacobians A_k, B_k, six ways, against `jax.jacfwd` of the full step (issue 4).
 
 On a GPU the step Jacobians are 58 % of a batch plan (`bench_phases.py`; one H100, batch
 32768). Variants, each vmapped over N steps and the batch, timed in the same process and
 checked against the baseline:
 
-* ``jacfwd full step`` (baseline, `jaxdp.linearize.step_jacobians`): 16 tangents through
-  the 12-state RK4 step, the boom-tip accelerations by a jvp of a jvp inside (eqs. 1-3);
-* ``jacfwd full step, closed-form tip``: the same step with the boom-tip acceleration of
-  eqs. 1-3 differentiated by hand (cylindrical coordinates: reach R, height Z), not by
-  nested jvps;
+* ``jacfwd full step, autodiff tip`` (baseline: jaxdp before 2026-12-13): 16 tangents
+  through the 12-state RK4 step, the boom-tip accelerations of eqs. 1-3 by a jvp of a jvp
+  (`jaxdp.crane.kinematics.boom_tip_velocity_acceleration_autodiff`);
+* ``jacfwd full step, closed-form tip`` (jaxdp now, `jaxdp.linearize.step_jacobians`): the
+  same with the tip's acceleration differentiated by hand
+  (`boom_tip_velocity_acceleration`: reach R and height Z in cylindrical coordinates);
 * ``split, jacfwd``: the joint rows in closed form (double integrators under a held input),
   the sway rows (4) by `jax.jacfwd` of the split step (`jaxdp.sim`'s joint stages and sway
-  RK4) with respect to (x, u);
+  RK4) with respect to (x, u); with either tip;
 * ``split, jacrev``: the same sway rows by reverse mode (4 cotangents instead of 16
-  tangents);
-* ``split, jacfwd, closed-form tip``, ``split, jacrev, closed-form tip``: the split step
-  with the hand-differentiated tip.
+  tangents); with either tip.
 
     python experiments/bench_jacobians.py --platform cuda --batches 8192 32768
     python experiments/bench_jacobians.py --batches 1 64 --dtype float64      # CPU
@@ -52,7 +51,10 @@ def main():
 
     import jaxdp
     from jaxdp.crane.dynamics import sway_rhs
-    from jaxdp.crane.kinematics import boom_tip_velocity_acceleration
+    from jaxdp.crane.kinematics import (
+        boom_tip_velocity_acceleration,
+        boom_tip_velocity_acceleration_autodiff,
+    )
     from jaxdp.linearize import step_jacobians
     from jaxdp.maneuvers import initial_state
     from jaxdp.nominal import quintic_inputs
@@ -66,29 +68,9 @@ def main():
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}, "
           f"N = {n}", flush=True)
 
-    def tip_closed_form(q, qd, qdd, p):
-        """Boom-tip velocity and acceleration of eqs. 1-3 by hand: the tip is at
-        (R cos th1, R sin th1, Z) with reach R and height Z functions of th2, th3, d4."""
-        c1, s1 = jnp.cos(q[0]), jnp.sin(q[0])
-        c2, s2 = jnp.cos(q[1]), jnp.sin(q[1])
-        c23, s23 = jnp.cos(q[1] + q[2]), jnp.sin(q[1] + q[2])
-        e = q[3] + p.d4cte
-        w1, w2, w23, de = qd[0], qd[1], qd[1] + qd[2], qd[3]
-        a1, a2, a23, dde = qdd[0], qdd[1], qdd[1] + qdd[2], qdd[3]
-        R = -p.a1 + p.a2 * c2 - p.a3 * s23 + e * c23
-        dR = -p.a2 * s2 * w2 - p.a3 * c23 * w23 + de * c23 - e * s23 * w23
-        ddR = (-p.a2 * (c2 * w2**2 + s2 * a2) + p.a3 * (s23 * w23**2 - c23 * a23)
-               + dde * c23 - 2.0 * de * s23 * w23 - e * (c23 * w23**2 + s23 * a23))
-        dZ = p.a2 * c2 * w2 - p.a3 * s23 * w23 + de * s23 + e * c23 * w23
-        ddZ = (p.a2 * (-s2 * w2**2 + c2 * a2) - p.a3 * (c23 * w23**2 + s23 * a23)
-               + dde * s23 + 2.0 * de * c23 * w23 + e * (-s23 * w23**2 + c23 * a23))
-        radial, tangential = ddR - R * w1**2, R * a1 + 2.0 * dR * w1
-        vel = jnp.stack([c1 * dR - s1 * R * w1, s1 * dR + c1 * R * w1, dZ])
-        acc = jnp.stack([c1 * radial - s1 * tangential, s1 * radial + c1 * tangential, ddZ])
-        return vel, acc
-
     def forcing(q, qd, u, p, closed):
-        tip = tip_closed_form if closed else boom_tip_velocity_acceleration
+        tip = (boom_tip_velocity_acceleration if closed
+               else boom_tip_velocity_acceleration_autodiff)
         _, acc = tip(q, qd, u, p)
         return jnp.stack([jnp.cos(q[0]), jnp.sin(q[0]), qd[0], u[0], acc[0], acc[1], acc[2],
                           qd[1] + qd[2]])
@@ -112,10 +94,10 @@ def main():
         return A.at[8:].set(As), B.at[8:].set(Bs)
 
     def full_step(x, u, h, p):
-        """`jaxdp.sim.rk4_step` on eqs. 10-11 with the closed-form boom-tip acceleration."""
+        """`jaxdp.sim.rk4_step` on eqs. 10-11 with the jvp-of-a-jvp boom-tip acceleration."""
         def f(x_):
             q, qd, s = x_[jnp.array([0, 2, 4, 6])], x_[jnp.array([1, 3, 5, 7])], x_[8:]
-            th5dd, th6dd = sway_rhs(s, forcing(q, qd, u, p, True), p)
+            th5dd, th6dd = sway_rhs(s, forcing(q, qd, u, p, False), p)
             return jnp.stack([x_[1], u[0], x_[3], u[1], x_[5], u[2], x_[7], u[3],
                               x_[9], th5dd, x_[11], th6dd])
         k1 = f(x)
@@ -125,11 +107,14 @@ def main():
         return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     variants = {
-        "jacfwd full step (baseline)": lambda x, u, h: step_jacobians(x, u, h, params),
-        "jacfwd full step, closed-form tip": lambda x, u, h: jax.jacfwd(
+        "jacfwd full step, autodiff tip (baseline)": lambda x, u, h: jax.jacfwd(
             lambda x_, u_: full_step(x_, u_, h, params), argnums=(0, 1))(x, u),
-        "split, jacfwd": lambda x, u, h: split_jacobians(x, u, h, params, "fwd", False),
-        "split, jacrev": lambda x, u, h: split_jacobians(x, u, h, params, "rev", False),
+        "jacfwd full step, closed-form tip (jaxdp)": lambda x, u, h: step_jacobians(
+            x, u, h, params),
+        "split, jacfwd, autodiff tip": lambda x, u, h: split_jacobians(x, u, h, params,
+                                                                       "fwd", False),
+        "split, jacrev, autodiff tip": lambda x, u, h: split_jacobians(x, u, h, params,
+                                                                       "rev", False),
         "split, jacfwd, closed-form tip": lambda x, u, h: split_jacobians(x, u, h, params,
                                                                           "fwd", True),
         "split, jacrev, closed-form tip": lambda x, u, h: split_jacobians(x, u, h, params,

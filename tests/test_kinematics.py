@@ -51,9 +51,29 @@ def test_boom_tip_velocity_acceleration_against_time_differences():
     pos = lambda t: np.asarray(kin.boom_tip_position(q_of_t(t), P))
     fd_vel = (pos(t + dt) - pos(t - dt)) / (2 * dt)
     fd_acc = (pos(t + dt) - 2 * pos(t) + pos(t - dt)) / dt**2
-    pd, pdd = kin.boom_tip_velocity_acceleration(q_of_t(t), v + a * t, a, P)
-    np.testing.assert_allclose(pd, fd_vel, rtol=1e-7, atol=1e-8)
-    np.testing.assert_allclose(pdd, fd_acc, rtol=1e-5, atol=1e-5)
+    for tip in (kin.boom_tip_velocity_acceleration, kin.boom_tip_velocity_acceleration_autodiff):
+        pd, pdd = tip(q_of_t(t), v + a * t, a, P)
+        np.testing.assert_allclose(pd, fd_vel, rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(pdd, fd_acc, rtol=1e-5, atol=1e-5)
+
+
+def test_closed_form_tip_acceleration_equals_autodiff_with_its_derivatives():
+    # The hand-differentiated eqs. 1-3 against the jvp-of-a-jvp form on random states, and
+    # their Jacobians with respect to (q, qd, qdd), as the planner's linearization takes them.
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q, qd, qdd = (jnp.asarray(rng.uniform(-2, 2, 4)) for _ in range(3))
+        q = q.at[3].set(abs(q[3]))
+        closed = kin.boom_tip_velocity_acceleration(q, qd, qdd, P)
+        auto = kin.boom_tip_velocity_acceleration_autodiff(q, qd, qdd, P)
+        for c, a in zip(closed, auto):
+            np.testing.assert_allclose(c, a, rtol=0, atol=1e-13)
+        jc = jax.jacfwd(lambda *z: kin.boom_tip_velocity_acceleration(*z, P)[1],
+                        argnums=(0, 1, 2))(q, qd, qdd)
+        ja = jax.jacfwd(lambda *z: kin.boom_tip_velocity_acceleration_autodiff(*z, P)[1],
+                        argnums=(0, 1, 2))(q, qd, qdd)
+        for c, a in zip(jc, ja):
+            np.testing.assert_allclose(c, a, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("th5, th6", [(0.0, 0.0), (0.4, -0.2), (-1.0, 0.9)])

@@ -8,7 +8,8 @@ inputs); the grapple angles obey eqs. 10-11, which are linear in th5'' and th6''
 and, because the two pendulum directions are orthogonal (dr_m/dth5 . dr_m/dth6
 = 0), decoupled in them: each equation is solved for its own acceleration.
 The boom-tip accelerations x_bt'', y_bt'', z_bt'' are the second time
-derivatives of eqs. 1-3, taken by autodiff (`boom_tip_velocity_acceleration`).
+derivatives of eqs. 1-3 (`boom_tip_velocity_acceleration`, in closed form, tested against
+autodiff).
 
 Sign conventions and damping form under which eqs. 10-11 are exactly the
 Euler-Lagrange equations of the two point masses (checked in

@@ -25,6 +25,7 @@ __all__ = [
     "dh_chain",
     "boom_tip_position",
     "boom_tip_velocity_acceleration",
+    "boom_tip_velocity_acceleration_autodiff",
     "grapple_offsets",
     "grapple_positions",
 ]
@@ -99,10 +100,52 @@ def boom_tip_position(q, params: CraneParams):
 
 
 def boom_tip_velocity_acceleration(q, qd, qdd, params: CraneParams):
-    """Boom-tip velocity and acceleration in F_0 by forward-mode autodiff of eqs. 1-3.
+    """Boom-tip velocity and acceleration in F_0: eqs. 1-3 differentiated twice in time.
 
-    p_dot = J(q) qd and p_ddot = J(q) qdd + (dJ/dt) qd, the latter as a
-    jvp of a jvp, so no hand-derived second derivatives are needed.
+    The tip is at (R cos th1, R sin th1, Z) with reach R = -a1 + a2 cos th2 - a3 sin th23 +
+    e cos th23 and height Z = d1 + a2 sin th2 + a3 cos th23 + e sin th23 (th23 = th2 + th3,
+    e = d4 + d4cte), so in cylindrical coordinates the acceleration is R'' - R th1'^2
+    (radial), R th1'' + 2 R' th1' (tangential) and Z'' (vertical). Written out by hand: the
+    step Jacobians of the planner (forward mode through this, 16 tangents, at every RK4 stage)
+    run 1.5-1.7 times faster on a GPU than with the jvp-of-a-jvp form
+    (`boom_tip_velocity_acceleration_autodiff`, the independent reference it is tested
+    against; `experiments/bench_jacobians.py`).
+
+    Args:
+      q, qd, qdd: joints (th1, th2, th3, d4), their rates and accelerations, shape (4,) each.
+      params: crane parameters.
+
+    Returns:
+      (p_dot, p_ddot), each shape (3,).
+    """
+    p = params
+    c1, s1 = jnp.cos(q[0]), jnp.sin(q[0])
+    c2, s2 = jnp.cos(q[1]), jnp.sin(q[1])
+    c23, s23 = jnp.cos(q[1] + q[2]), jnp.sin(q[1] + q[2])
+    e = q[3] + p.d4cte
+    w1, w2, w23, de = qd[0], qd[1], qd[1] + qd[2], qd[3]
+    a1, a2, a23, dde = qdd[0], qdd[1], qdd[1] + qdd[2], qdd[3]
+    reach = -p.a1 + p.a2 * c2 - p.a3 * s23 + e * c23
+    reach_d = -p.a2 * s2 * w2 - p.a3 * c23 * w23 + de * c23 - e * s23 * w23
+    reach_dd = (-p.a2 * (c2 * w2**2 + s2 * a2) + p.a3 * (s23 * w23**2 - c23 * a23)
+                + dde * c23 - 2.0 * de * s23 * w23 - e * (c23 * w23**2 + s23 * a23))
+    height_d = p.a2 * c2 * w2 - p.a3 * s23 * w23 + de * s23 + e * c23 * w23
+    height_dd = (p.a2 * (-s2 * w2**2 + c2 * a2) - p.a3 * (c23 * w23**2 + s23 * a23)
+                 + dde * s23 + 2.0 * de * c23 * w23 + e * (-s23 * w23**2 + c23 * a23))
+    radial = reach_dd - reach * w1**2
+    tangential = reach * a1 + 2.0 * reach_d * w1
+    p_dot = jnp.stack([c1 * reach_d - s1 * reach * w1, s1 * reach_d + c1 * reach * w1,
+                       height_d])
+    p_ddot = jnp.stack([c1 * radial - s1 * tangential, s1 * radial + c1 * tangential,
+                        height_dd])
+    return p_dot, p_ddot
+
+
+def boom_tip_velocity_acceleration_autodiff(q, qd, qdd, params: CraneParams):
+    """`boom_tip_velocity_acceleration` by forward-mode autodiff of eqs. 1-3 (the reference).
+
+    p_dot = J(q) qd and p_ddot = J(q) qdd + (dJ/dt) qd, the latter as a jvp of a jvp, so no
+    hand-derived second derivatives are needed.
 
     Returns:
       (p_dot, p_ddot), each shape (3,).
