@@ -29,23 +29,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
-import time
+
+import _bench
 
 
 def _time(fn, args, repeats):
-    import jax
-
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return first, statistics.median(times)
+    _, first, call = _bench.timed(fn, *args, repeats=repeats)
+    return first, call
 
 
 def main(argv=None):

@@ -24,29 +24,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
-import sys
-import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+import _bench
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--platform", default=None)
-    ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+    _bench.add_device_arguments(ap)
     ap.add_argument("--batches", type=int, nargs="+", default=[64])
     ap.add_argument("--steps", type=int, default=350)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    if args.platform:
-        os.environ["JAX_PLATFORMS"] = args.platform
-    import jax
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
+    jax, dev = _bench.init_jax(args)
     import jax.numpy as jnp
 
     import jaxdp
@@ -62,7 +50,6 @@ def main():
     from jaxdp.sim import _joint_stages, _sway_rk4_step
 
     dtype = jnp.dtype(args.dtype)
-    dev = jax.devices()[0]
     n = args.steps
     params = jax.tree.map(lambda v: jnp.asarray(v, dtype), jaxdp.CraneParams())
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}, "
@@ -139,15 +126,7 @@ def main():
         for name, fn in variants.items():
             f = jax.jit(jax.vmap(lambda xk, uk, hh, fn=fn: jax.vmap(
                 lambda x, u: fn(x, u, hh))(xk, uk)))
-            t0 = time.perf_counter()
-            out = jax.block_until_ready(f(xs, us, h))
-            first = time.perf_counter() - t0
-            times = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                jax.block_until_ready(f(xs, us, h))
-                times.append(time.perf_counter() - t0)
-            call = statistics.median(times)
+            out, first, call = _bench.timed(f, xs, us, h, repeats=args.repeats)
             if ref is None:
                 ref = out
             diff = max(float(jnp.abs(out[0] - ref[0]).max()), float(jnp.abs(out[1] - ref[1]).max()))

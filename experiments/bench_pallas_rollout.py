@@ -26,32 +26,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
-import sys
-import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+import _bench
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--platform", default=None)
-    ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+    _bench.add_device_arguments(ap, repeats=5)
     ap.add_argument("--batches", type=int, nargs="+", default=[8192])
     ap.add_argument("--steps", type=int, default=350)
     ap.add_argument("--blocks", type=int, nargs="+", default=[128])
     ap.add_argument("--num-warps", type=int, nargs="+", default=[4])
-    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--interpret", action="store_true", help="Pallas interpreter (CPU)")
-    ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    if args.platform:
-        os.environ["JAX_PLATFORMS"] = args.platform
-    import jax
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
+    jax, dev = _bench.init_jax(args)
     import jax.numpy as jnp
 
     import jaxdp
@@ -61,7 +49,6 @@ def main():
     from jaxdp.scenarios import random_scenarios
 
     dtype = jnp.dtype(args.dtype)
-    dev = jax.devices()[0]
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}, "
           f"N = {args.steps}", flush=True)
     params = jaxdp.CraneParams()
@@ -69,15 +56,7 @@ def main():
     n = args.steps
 
     def timed(fn, *a):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(*a))
-        first = time.perf_counter() - t0
-        times = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*a))
-            times.append(time.perf_counter() - t0)
-        return out, first, statistics.median(times)
+        return _bench.timed(fn, *a, repeats=args.repeats)
 
     @jax.jit
     def inputs(m):

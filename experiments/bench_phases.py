@@ -16,29 +16,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
-import sys
-import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+import _bench
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--platform", default=None)
-    ap.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+    _bench.add_device_arguments(ap)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--steps", type=int, default=350)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    if args.platform:
-        os.environ["JAX_PLATFORMS"] = args.platform
-    import jax
-
-    if args.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
+    jax, dev = _bench.init_jax(args)
     import jax.numpy as jnp
 
     import jaxdp
@@ -51,7 +39,6 @@ def main():
     from jaxdp.scenarios import random_scenarios
 
     dtype = jnp.dtype(args.dtype)
-    dev = jax.devices()[0]
     n, b = args.steps, args.batch
     print(f"device {dev.platform} ({dev.device_kind}), jax {jax.__version__}, {args.dtype}, "
           f"N = {n}, batch {b}", flush=True)
@@ -61,15 +48,7 @@ def main():
     rows = []
 
     def timed(name, fn, *a):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(fn(*a))
-        first = time.perf_counter() - t0
-        times = []
-        for _ in range(args.repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(*a))
-            times.append(time.perf_counter() - t0)
-        call = statistics.median(times)
+        out, first, call = _bench.timed(fn, *a, repeats=args.repeats)
         rows.append(dict(phase=name, first_s=first, call_ms=call * 1e3))
         print(f"| {name} | {first:.2f} | {call * 1e3:.4g} |", flush=True)
         if args.json:
