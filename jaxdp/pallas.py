@@ -19,17 +19,12 @@ import functools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .crane.dynamics import sway_forcing, sway_rhs
 from .crane.params import CraneParams
+from .sim import _JOINT_RATES, _JOINTS, _joint_stages, _joint_starts
 
 __all__ = ["concrete_params", "forcing_sequence", "sway_rollout_pallas", "sway_rollout_scan"]
-
-_JOINTS = np.array([0, 2, 4, 6])
-_JOINT_RATES = np.array([1, 3, 5, 7])
-_SWAY = np.array([8, 9, 10, 11])
-
 
 def forcing_sequence(x0, us, h, params: CraneParams):
     """The crane's forcing of eqs. 10-11 at the four RK4 stages of every step, shape (N, 4, 8).
@@ -43,13 +38,8 @@ def forcing_sequence(x0, us, h, params: CraneParams):
       h: step [s].
       params: crane parameters.
     """
-    q0, qd0 = x0[_JOINTS], x0[_JOINT_RATES]
-    qd_next = qd0[None] + h * jnp.cumsum(us, axis=0)
-    qd = jnp.concatenate([qd0[None], qd_next[:-1]], axis=0)
-    q = jnp.concatenate([q0[None], (q0[None] + jnp.cumsum(h * qd + 0.5 * h * h * us, axis=0))[:-1]])
-    qd_mid = qd + 0.5 * h * us
-    qs = jnp.stack([q, q + 0.5 * h * qd, q + 0.5 * h * qd_mid, q + h * qd_mid], axis=1)
-    qds = jnp.stack([qd, qd_mid, qd_mid, qd + h * us], axis=1)
+    q, qd, _, _ = _joint_starts(x0[_JOINTS], x0[_JOINT_RATES], us, h)
+    qs, qds = jax.vmap(_joint_stages, in_axes=(0, 0, 0, None))(q, qd, us, h)  # (N, 4, 4)
     per_stage = jax.vmap(sway_forcing, in_axes=(0, 0, None, None))
     return jax.vmap(per_stage, in_axes=(0, 0, 0, None))(qs, qds, us, params)
 

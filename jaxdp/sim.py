@@ -80,6 +80,16 @@ def _sway_rk4_step(sway, forcing, dt, params: CraneParams):
     return sway + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+def _joint_starts(q0, qd0, us, h):
+    """Joints and rates at the start and end of every step under held inputs, each (N, 4):
+    (q_start, qd_start, q_next, qd_next), exact for the double integrators."""
+    qd_next = qd0[None] + h * jnp.cumsum(us, axis=0)
+    qd_start = jnp.concatenate([qd0[None], qd_next[:-1]], axis=0)
+    q_next = q0[None] + jnp.cumsum(h * qd_start + 0.5 * h * h * us, axis=0)
+    q_start = jnp.concatenate([q0[None], q_next[:-1]], axis=0)
+    return q_start, qd_start, q_next, qd_next
+
+
 def _simulate_split(x0, us, h, params: CraneParams, substeps: int, unroll: int):
     """RK4 rollout under held inputs, the joints and the sway integrated apart.
 
@@ -90,11 +100,7 @@ def _simulate_split(x0, us, h, params: CraneParams, substeps: int, unroll: int):
     """
     dt = h / substeps
     q0, qd0 = x0[_JOINTS], x0[_JOINT_RATES]
-    # Joints and rates at the start of every step (exact for the double integrators).
-    qd_next = qd0[None] + h * jnp.cumsum(us, axis=0)
-    qd_start = jnp.concatenate([qd0[None], qd_next[:-1]], axis=0)
-    q_next = q0[None] + jnp.cumsum(h * qd_start + 0.5 * h * h * us, axis=0)
-    q_start = jnp.concatenate([q0[None], q_next[:-1]], axis=0)
+    q_start, qd_start, q_next, qd_next = _joint_starts(q0, qd0, us, h)
     offsets = dt * jnp.arange(substeps, dtype=us.dtype)
     forcing_at = jax.vmap(jax.vmap(sway_forcing, in_axes=(0, 0, None, None)),
                           in_axes=(0, 0, None, None))
