@@ -45,11 +45,11 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import validation
-from ..integrate import rk4_step, simulate
+from ..integrate import simulate
 from ..model.maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
 from ..model.params import CraneParams
-from . import lq
-from .linearize import DISCRETIZATIONS, linearize, step_jacobians
+from . import lq, models
+from .linearize import DISCRETIZATIONS
 from .lq import SOLVERS
 from .lq.gramian import solve_terminal_lq_fused
 from .nominal import quintic_inputs
@@ -168,73 +168,107 @@ def _effort_weight(h, config: PlannerConfig):
 
 
 def problem_cost(
-    xs: Float[ArrayLike, "T 12"],
+    xs: Float[ArrayLike, "T nX"],
     us: Float[ArrayLike, "T-1 4"],
     ref_us: Float[ArrayLike, "T-1 4"],
-    x_goal: Float[ArrayLike, " 12"],
+    x_goal: Float[ArrayLike, " nX"],
     h: Float[ArrayLike, ""],
     config: PlannerConfig,
+    scale: Float[ArrayLike, " nX"] | None = None,
 ) -> Float[Array, ""]:
-    """Gamma of eq. 27 for a trajectory: effort relative to `ref_us` plus terminal penalty."""
+    """Gamma of eq. 27 for a trajectory: effort relative to `ref_us` plus terminal penalty,
+    the terminal error weighted elementwise by `scale` if given (`jaxdp.planning.models`)."""
     w = _effort_weight(h, config)
     err = xs[-1] - x_goal
+    if scale is not None:
+        err = scale * err
     return 0.5 * w * jnp.sum((us - ref_us) ** 2) + 0.5 * config.penalty * err @ err
 
 
-def _lq_pass(xs_hat, us_hat, input_offset, terminal_offset, z0, h, params,
-             config: PlannerConfig) -> lq.LQStep:
+def _scaled(scale, A, B):
+    """A_k, B_k in the weighted variables z' = s * z (the terminal penalty becomes p |z'|^2)."""
+    if scale is None:
+        return A, B
+    return scale[:, None] * A / scale[None, :], scale[:, None] * B
+
+
+def _lq_pass(model: models.PlanningModel, xs_hat, us_hat, input_offset, terminal_offset, z0,
+             h, config: PlannerConfig) -> lq.LQStep:
     """One LQ pass (`jaxdp.planning.lq`) about (xs_hat, us_hat): the minimiser of
-    sum_k (w / 2) |v_k + d_k|^2 + (p / 2) |z_N + e|^2 with d = `input_offset`,
-    e = `terminal_offset`, from z_0 = `z0`, by the configured solver."""
+    sum_k (w / 2) |v_k + d_k|^2 + (p / 2) |s * (z_N + e)|^2 with d = `input_offset`,
+    e = `terminal_offset`, from z_0 = `z0`, by the configured solver (its gains K_k act on
+    s * z)."""
     w = _effort_weight(h, config)
+    s = model.scale
+    if s is not None:
+        terminal_offset, z0 = s * terminal_offset, s * z0
     if config.fused:  # A_k, B_k formed inside the Gramian's scan, never stored
-        jac = lambda x, u: step_jacobians(x, u, h, params, config.discretization,
-                                          config.substeps)
+        jac = lambda x, u: _scaled(s, *model.jacobians(x, u))
         return lq.LQStep(solve_terminal_lq_fused(jac, xs_hat, us_hat, input_offset,
                                                  terminal_offset, w, config.penalty, z0,
                                                  config.unroll).v)
-    A, B = linearize(xs_hat, us_hat, h, params, config.discretization, config.substeps)
+    A, B = _scaled(s, *jax.vmap(model.jacobians)(xs_hat[: us_hat.shape[0]], us_hat))
     problem = lq.PenaltyProblem(A, B, input_offset, terminal_offset, w,
                                 jnp.asarray(config.penalty, A.dtype), z0)
     return lq.solve(problem, config.solver, config.parallel, config.unroll)
 
 
-def _nominal(m: Maneuver, params: CraneParams, config: PlannerConfig):
-    N = config.steps
-    h = m.tf / N
+def _nominal_inputs(m: Maneuver, config: PlannerConfig):
+    """h, x_0 and the quintic's held inputs u_bar (eqs. 31-32) of a maneuver."""
+    h = m.tf / config.steps
     x0 = initial_state(m)
-    ubar = quintic_inputs(m.q0, m.qf, m.tf, N).astype(x0.dtype)
+    return h, x0, quintic_inputs(m.q0, m.qf, m.tf, config.steps).astype(x0.dtype)
+
+
+def _nominal(m: Maneuver, params: CraneParams, config: PlannerConfig):
+    """`_nominal_inputs` and the quintic's nonlinear rollout x_bar."""
+    h, x0, ubar = _nominal_inputs(m, config)
     xbar = simulate(x0, ubar, h, params, config.substeps, unroll=config.unroll)
     return h, x0, ubar, xbar
 
 
-def _closed_loop_rollout(x0, xs_hat, us_hat, K, k, alpha, h, params, substeps, unroll=1):
-    """Nonlinear forward pass u = u_hat + alpha k + K (x - x_hat)."""
+def _closed_loop_rollout(model: models.PlanningModel, xs_hat, us_hat, K, k, alpha,
+                         unroll=1):
+    """Nonlinear forward pass u = u_hat + alpha k + K s (x - x_hat)."""
+    s = 1.0 if model.scale is None else model.scale
 
     def body(x, stage):
         x_hat, u_hat, K_, k_ = stage
-        u = u_hat + alpha * k_ + K_ @ (x - x_hat)
-        x_next = rk4_step(x, u, h, params, substeps)
+        u = u_hat + alpha * k_ + K_ @ (s * (x - x_hat))
+        x_next = model.step(x, u)
         return x_next, (x_next, u)
 
+    x0 = model.x0
     _, (xs, us) = jax.lax.scan(body, x0, (xs_hat[:-1], us_hat, K, k), unroll=unroll)
     return jnp.concatenate([x0[None], xs], axis=0), us
 
 
-def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
-    h, x0, ubar, xbar = _nominal(m, params, config)
-    x_goal = goal_state(m).astype(x0.dtype)
-    sim = lambda us: simulate(x0, us, h, params, config.substeps, unroll=config.unroll)
-    terminal_error = lambda xs: jnp.linalg.norm(xs[-1] - x_goal)
+class _Optimum(NamedTuple):
+    us: Array
+    xs: Array
+    nominal_xs: Array
+    cost: Array
+    final_states: Array  # X_N after each pass
+    iterations: Array
+    converged: Array
+
+
+def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig) -> _Optimum:
+    """LNT, LCSI or the iterated method (the module docstring) on `model`, the quintic's
+    inputs `ubar` as reference and first guess."""
+    x0, x_goal, scale = model.x0, model.goal, model.scale
+    sim = model.simulate
+    cost_of = lambda xs, us, ref: problem_cost(xs, us, ref, x_goal, h, config, scale)
     zero = jnp.zeros_like(x0)
+    xbar = sim(ubar)
 
     if config.method == "lnt":
         # Deviations about the nominal (eqs. 33-37) from x_1* = 0 (eq. 36).
-        dus = _lq_pass(xbar, ubar, ubar - ubar, xbar[-1] - x_goal, zero, h, params, config).v
+        dus = _lq_pass(model, xbar, ubar, ubar - ubar, xbar[-1] - x_goal, zero, h, config).v
         us = ubar + dus
         xs = sim(us)
-        cost = problem_cost(xs, us, ubar, x_goal, h, config)[None]
-        err = terminal_error(xs)[None]
+        cost = cost_of(xs, us, ubar)[None]
+        finals = xs[-1][None]
         iterations, converged = jnp.array(1), jnp.array(True)
 
     elif config.method == "lcsi":
@@ -242,14 +276,13 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
         def lcsi_pass(carry, _):
             xs_hat, us_hat = carry
             # Absolute variables (eqs. 12, 28): v = u, z = x, d = 0, e = -x_f, z_0 = x_0.
-            us = _lq_pass(xs_hat, us_hat, jnp.zeros_like(us_hat), -x_goal, x0, h, params,
+            us = _lq_pass(model, xs_hat, us_hat, jnp.zeros_like(us_hat), -x_goal, x0, h,
                           config).v
             xs = sim(us)
-            zero_ref = jnp.zeros_like(us)
-            out = (problem_cost(xs, us, zero_ref, x_goal, h, config), terminal_error(xs))
-            return (xs, us), out
+            return (xs, us), (cost_of(xs, us, jnp.zeros_like(us)), xs[-1])
 
-        (xs, us), (cost, err) = jax.lax.scan(lcsi_pass, (xbar, ubar), None, length=config.passes)
+        (xs, us), (cost, finals) = jax.lax.scan(lcsi_pass, (xbar, ubar), None,
+                                                length=config.passes)
         iterations, converged = jnp.array(config.passes), jnp.array(True)
 
     else:  # iterated LNT
@@ -262,21 +295,18 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
             # linear model, as in LNT; robust far from the optimum) and, with the Riccati
             # solver, closed loop u_hat + alpha k + K (x - x_hat) (iLQR; faster near it).
             # Keep the cheapest.
-            step = _lq_pass(xs_hat, us_hat, us_hat - ubar, xs_hat[-1] - x_goal, zero, h,
-                            params, config)
+            step = _lq_pass(model, xs_hat, us_hat, us_hat - ubar, xs_hat[-1] - x_goal, zero, h,
+                            config)
             trial_us = us_hat[None] + alphas[:, None, None] * step.v[None]
             trial_xs = jax.vmap(sim)(trial_us)
             if step.K is not None:  # the Riccati solver's gains: closed-loop trials too
                 closed_xs, closed_us = jax.vmap(
-                    lambda a: _closed_loop_rollout(
-                        x0, xs_hat, us_hat, step.K, step.k, a, h, params, config.substeps,
-                        config.unroll,
-                    )
+                    lambda a: _closed_loop_rollout(model, xs_hat, us_hat, step.K, step.k, a,
+                                                   config.unroll)
                 )(alphas)
                 trial_xs = jnp.concatenate([trial_xs, closed_xs], axis=0)
                 trial_us = jnp.concatenate([trial_us, closed_us], axis=0)
-            cost_of = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config)
-            Js = jax.vmap(cost_of)(trial_xs, trial_us)
+            Js = jax.vmap(lambda xs, us: cost_of(xs, us, ubar))(trial_xs, trial_us)
             Js = jnp.where(jnp.isfinite(Js), Js, jnp.inf)
             best = jnp.argmin(Js)
             accept = Js[best] < J
@@ -290,16 +320,27 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
             # Once converged, later iterations are skipped: a real branch for a single plan
             # on the CPU (early exit), a select under vmap; differentiable either way.
             carry = jax.lax.cond(carry[3], lambda c: c, gauss_newton_step, carry)
-            return carry, (carry[2], terminal_error(carry[0]))
+            return carry, (carry[2], carry[0][-1])
 
-        J0 = problem_cost(xbar, ubar, ubar, x_goal, h, config)
+        J0 = cost_of(xbar, ubar, ubar)
         init = (xbar, ubar, J0, jnp.array(False), jnp.array(0))
-        (xs, us, _, converged, iterations), (cost, err) = jax.lax.scan(
+        (xs, us, _, converged, iterations), (cost, finals) = jax.lax.scan(
             iteration, init, None, length=config.passes
         )
 
-    finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
-    return Plan(us, xs, ubar, xbar, h, cost, err, iterations, converged, finite)
+    return _Optimum(us, xs, xbar, cost, finals, iterations, converged)
+
+
+def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
+    h, x0, ubar = _nominal_inputs(m, config)
+    x_goal = goal_state(m).astype(x0.dtype)
+    model = models.single(x0, x_goal, h, params, config.discretization, config.substeps,
+                          config.unroll)
+    opt = _optimize(model, ubar, h, config)
+    err = jnp.linalg.norm(opt.final_states - x_goal[None], axis=-1)
+    finite = jnp.all(jnp.isfinite(opt.us)) & jnp.all(jnp.isfinite(opt.xs))
+    return Plan(opt.us, opt.xs, ubar, opt.nominal_xs, h, opt.cost, err, opt.iterations,
+                opt.converged, finite)
 
 
 def _plan_full_precision(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
