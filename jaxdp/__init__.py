@@ -40,6 +40,10 @@ from .planning.planner import Plan as Plan
 from .planning.planner import PlannerConfig as PlannerConfig
 from .planning.planner import plan as plan
 from .planning.planner import plan_quintic as plan_quintic
+from .planning.robust import ParameterSamples as ParameterSamples
+from .planning.robust import RobustPlan as RobustPlan
+from .planning.robust import parameter_range as parameter_range
+from .planning.robust import plan_robust as plan_robust
 from .search.grid import tf_grid as tf_grid
 from .search.tf import SearchResult as SearchResult
 from .search.tf import TFSearchSettings as TFSearchSettings

@@ -4,7 +4,9 @@
 trajectory (eq. 35 or the RK4 step's Jacobians); `lq`: the LQ pass, by the DP recursion of
 eqs. 19-22 (`lq.riccati`) or in closed form (`lq.gramian`); `planner`: LNT, LCSI and the
 iterated method behind `plan(maneuver, params, config)`, the jit boundary; `shaping`: the
-input-shaping baseline (ZV, ZVD, EI and multi-mode shapers of the quintic).
+input-shaping baseline (ZV, ZVD, EI and multi-mode shapers of the quintic); `models`: the
+systems a plan is optimized for (one crane, an ensemble of parameter copies, a crane with its
+parameter sensitivities); `robust`: one plan for a range of parameters, `plan_robust`.
 """
 
 from .lq import SOLVERS as SOLVERS
@@ -21,3 +23,9 @@ from .planner import Plan as Plan
 from .planner import PlannerConfig as PlannerConfig
 from .planner import plan as plan
 from .planner import plan_quintic as plan_quintic
+from .robust import FORMS as FORMS
+from .robust import PLACEMENTS as PLACEMENTS
+from .robust import ParameterSamples as ParameterSamples
+from .robust import RobustPlan as RobustPlan
+from .robust import parameter_range as parameter_range
+from .robust import plan_robust as plan_robust

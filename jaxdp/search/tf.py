@@ -89,6 +89,8 @@ from ..metrics import Check, judge
 from ..model.maneuvers import Maneuver
 from ..model.params import CraneParams
 from ..planning.planner import Plan, PlannerConfig, plan
+from ..planning.robust import FORMS, ParameterSamples, RobustPlan, validate_samples
+from ..planning.robust import _plan_robust_jit as plan_robust_traced
 
 __all__ = [
     "STATUS",
@@ -275,58 +277,106 @@ def time_bounds(
 def tf_constraints(
     tf: Real[ArrayLike, ""],
     maneuver: Maneuver,
-    params: CraneParams,
+    params: CraneParams | ParameterSamples,
     config: PlannerConfig,
     bounds: SafetyBounds = SafetyBounds(),
     check: Check = Check(substeps=10),
-) -> tuple[LimitReport, Plan]:
+    form: str = "samples",
+) -> tuple[LimitReport, Plan | RobustPlan]:
     """Plan at tf and judge it with the true metrics: (`LimitReport`, `Plan`).
 
     Args:
       tf: maneuver time [s], scalar (traced: no recompilation per tf).
-      maneuver: the maneuver (its own tf is replaced); params: the crane.
+      maneuver: the maneuver (its own tf is replaced).
+      params: the crane, or `ParameterSamples` for the robust plan (`plan_robust`) judged on
+        every sample (`RobustPlan` and the worst sample's values).
       config: planner settings (static); bounds: sway and goal bounds (static).
       check: the true metrics' integration (static; `search_check` or `Check.with_step`).
         With `check.substeps` equal to `config.substeps` the plan's own rollout is judged and
         only the window simulated (`jaxdp.metrics.judge`).
+      form: the robust plan's form (static; `jaxdp.planning.robust.FORMS`).
     """
     m = maneuver._replace(tf=jnp.asarray(tf, maneuver.q0.dtype))
+    p, us, xss, rows, finite = _plans(m, params, config, form)
+    return _report(us, xss, finite, m, rows, config, bounds, check), p
+
+
+def _plans(m, params, config, form):
+    """The plan at m.tf for one crane, or robust for `ParameterSamples`: (plan, us, the rollout
+    of each sample (S, N + 1, 12), the samples' parameters (leaves with a leading axis S),
+    finite). One crane is S = 1."""
+    if isinstance(params, ParameterSamples):
+        r = plan_robust_traced(m, params, config, form)
+        return r, r.us, r.xs, params.params, r.finite
     p = plan(m, params, config)
-    return _report(p.us, p.xs, p.finite, m, params, config, bounds, check), p
+    rows = jax.tree.map(lambda v: jnp.asarray(v)[None], params)
+    return p, p.us, p.xs[None], rows, p.finite
 
 
-def _report(us, xs, plan_finite, m, params, config, bounds, check):
-    """True-metric `LimitReport` of a plan (not finite: infeasible, violation inf)."""
-    metrics, trajectory = judge(xs, us, m, params, check, config.substeps, config.unroll)
-    report = limit_report(metrics, trajectory, config.steps, params, bounds)
-    finite = report.finite & plan_finite
-    return report._replace(finite=finite, feasible=report.feasible & finite,
-                           violation=jnp.where(finite, report.violation, jnp.inf))
+def _worst(reports: LimitReport) -> LimitReport:
+    """One report for S samples (leading axis): each value's maximum, each flag's all."""
+    return jax.tree.map(lambda v: jnp.all(v, axis=0) if v.dtype == jnp.bool_ else
+                        jnp.max(v, axis=0), reports)
+
+
+def _report(us, xss, plan_finite, m, rows, config, bounds, check):
+    """True-metric `LimitReport` of a plan on each of S samples (`_plans`), the worst sample's
+    (not finite: infeasible, violation inf)."""
+
+    def one(xs, params):
+        metrics, trajectory = judge(xs, us, m, params, check, config.substeps, config.unroll)
+        report = limit_report(metrics, trajectory, config.steps, params, bounds)
+        finite = report.finite & plan_finite
+        return report._replace(finite=finite, feasible=report.feasible & finite,
+                               violation=jnp.where(finite, report.violation, jnp.inf))
+
+    if xss.shape[0] == 1:
+        return one(xss[0], jax.tree.map(lambda v: v[0], rows))
+    return _worst(jax.vmap(one)(xss, rows))
+
+
+def _smooth(us, xss, m, rows, bounds, settings):
+    """The smooth constraints of a plan on each of S samples, the largest of each, (13,)."""
+    one = lambda xs, params: smooth_constraints(xs, us, m, params, bounds, settings.temperature,
+                                                settings.hold_steps)
+    if xss.shape[0] == 1:
+        return one(xss[0], jax.tree.map(lambda v: v[0], rows))
+    return jnp.max(jax.vmap(one)(xss, rows), axis=0)
+
+
+def _crane(params: CraneParams | ParameterSamples) -> CraneParams:
+    """The crane whose limits and joint ranges apply: params, or the first sample's (every
+    sample shares them)."""
+    if isinstance(params, ParameterSamples):
+        return jax.tree.map(lambda v: v[0], params.params)
+    return params
 
 
 def smooth_tf_constraints(
     tf: Real[ArrayLike, ""],
     maneuver: Maneuver,
-    params: CraneParams,
+    params: CraneParams | ParameterSamples,
     config: PlannerConfig,
     settings: TFSearchSettings = TFSearchSettings(),
+    form: str = "samples",
 ) -> tuple[Float[Array, " 13"], Bool[Array, ""]]:
     """The smooth surrogate constraints at tf, shape (13,) (`CONSTRAINT_NAMES`), and the
     plan's `finite` flag; differentiable in tf (`jax.grad`), jittable, vmappable.
 
     Args:
       tf: maneuver time [s], scalar (traced).
-      maneuver, params: the maneuver (its tf replaced) and the crane.
+      maneuver, params: the maneuver (its tf replaced) and the crane, or `ParameterSamples`
+        (the robust plan; each constraint the largest over the samples).
       config: planner settings (static); settings: search settings (static).
+      form: the robust plan's form (static).
 
     Returns:
       (g, finite): g_i = soft value_i / bound_i - 1, shape (13,); finite shape () bool.
     """
     m = maneuver._replace(tf=jnp.asarray(tf, maneuver.q0.dtype))
-    p = plan(m, params, config)
-    g = smooth_constraints(p.xs, p.us, m, params, settings.bounds, settings.temperature,
-                           settings.hold_steps)
-    return g, p.finite & jnp.all(jnp.isfinite(g))
+    _, us, xss, rows, finite = _plans(m, params, config, form)
+    g = _smooth(us, xss, m, rows, settings.bounds, settings)
+    return g, finite & jnp.all(jnp.isfinite(g))
 
 
 # --------------------------------------------------------------------------- search
@@ -335,9 +385,10 @@ def smooth_tf_constraints(
 def constraint_slopes(
     s: Float[ArrayLike, ""],
     maneuver: Maneuver,
-    params: CraneParams,
+    params: CraneParams | ParameterSamples,
     config: PlannerConfig,
     settings: TFSearchSettings,
+    form: str = "samples",
 ) -> tuple[Float[Array, " 13"], Float[Array, " 13"]]:
     """Smooth constraints at tf = exp(s) and their derivatives d g / d log tf, by forward-mode
     autodiff (one `jax.jvp` through the planner: a scalar input, so forward mode gives all 13
@@ -346,7 +397,8 @@ def constraint_slopes(
     Returns:
       (g, dg), shape (13,) each.
     """
-    f = lambda s_: smooth_tf_constraints(jnp.exp(s_), maneuver, params, config, settings)[0]
+    f = lambda s_: smooth_tf_constraints(jnp.exp(s_), maneuver, params, config, settings,
+                                         form)[0]
     return jax.jvp(f, (s,), (jnp.ones_like(s),))
 
 
@@ -369,25 +421,23 @@ def _optimizer(settings):
     return optax.chain(optax.adam(schedule), optax.clip(settings.max_step))
 
 
-def _probe(s, m, params, config, settings, check, slopes: bool):
+def _probe(s, m, params, config, settings, check, slopes: bool, form: str = "samples"):
     """Plan at tf = exp(s): smooth constraints g, their slopes dg / dlog tf (forward mode,
     NaN if not `slopes`) and the plan's true-metric `LimitReport` (`_report`)."""
     bounds = settings.bounds
 
     def smooth(s_):
         mm = m._replace(tf=jnp.exp(s_))
-        p = plan(mm, params, config)
-        g = smooth_constraints(p.xs, p.us, mm, params, bounds, settings.temperature,
-                               settings.hold_steps)
-        return g, (p.us, p.xs)
+        _, us, xss, rows, _ = _plans(mm, params, config, form)
+        return _smooth(us, xss, mm, rows, bounds, settings), (us, xss, rows)
 
     if slopes:
-        (g, (us, xs)), (dg, _) = jax.jvp(smooth, (s,), (jnp.ones_like(s),))
+        (g, (us, xss, rows)), (dg, _) = jax.jvp(smooth, (s,), (jnp.ones_like(s),))
     else:
-        g, (us, xs) = smooth(s)
+        g, (us, xss, rows) = smooth(s)
         dg = jnp.full_like(g, jnp.nan)
     finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(g))
-    report = _report(us, xs, finite, m._replace(tf=jnp.exp(s)), params, config, bounds, check)
+    report = _report(us, xss, finite, m._replace(tf=jnp.exp(s)), rows, config, bounds, check)
     return g, dg, report
 
 
@@ -487,8 +537,8 @@ def _polish_step(st: _State, t, feasible, slope, settings, log_lo, log_hi):
     return jnp.clip(r, log_lo, log_hi), step
 
 
-def _search(m, params, config, settings, check):
-    tb = time_bounds(m, params, settings)
+def _search(m, params, config, settings, check, form="samples"):
+    tb = time_bounds(m, _crane(params), settings)
     log_lo, log_hi = jnp.log(tb.lower), jnp.log(tb.upper)
     s0 = jnp.clip(jnp.log(tb.quintic), log_lo, log_hi)
     dtype = s0.dtype
@@ -499,7 +549,7 @@ def _search(m, params, config, settings, check):
     log_rtol = math.log1p(settings.rtol)
     inf = jnp.asarray(jnp.inf, dtype)
     shapes = jax.eval_shape(lambda s_: _probe(s_, m, params, config, settings, check,
-                                              False)[2], s0)
+                                              False, form)[2], s0)
     empty = jax.tree.map(
         lambda v: jnp.full(v.shape, jnp.nan if v.dtype.kind == "f" else False, v.dtype), shapes
     )
@@ -515,7 +565,7 @@ def _search(m, params, config, settings, check):
     )  # fmt: skip
 
     def body(st: _State) -> _State:
-        g, dg, rep = _probe(st.s, m, params, config, settings, check, slopes)
+        g, dg, rep = _probe(st.s, m, params, config, settings, check, slopes, form)
         t, v, feas = jnp.exp(st.s), rep.violation, rep.feasible
         # the true bracket: every probe counts, gradient steps included
         better = feas & (t < st.hi)
@@ -576,33 +626,52 @@ def search_check(config: PlannerConfig, tf_max: float, check_dt: float = 1e-3) -
     return Check.with_step(check_dt, tf_max, config.steps)
 
 
+def _validate_robust(params, form):
+    validation.choice("form", form, FORMS)
+    if isinstance(params, ParameterSamples) and _is_concrete(params):
+        validate_samples(params)
+
+
+def _is_concrete(tree) -> bool:
+    return not any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(tree))
+
+
 def search_tf(
     maneuver: Maneuver,
-    params: CraneParams = CraneParams(),
+    params: CraneParams | ParameterSamples = CraneParams(),
     config: PlannerConfig = PlannerConfig(),
     settings: TFSearchSettings = TFSearchSettings(),
     check_dt: float = 1e-3,
+    form: str = "samples",
 ) -> SearchResult:
     """Minimum feasible tf of one maneuver (pure; jit and vmap it, or use `search_tf_batch`).
 
     Args:
       maneuver: the maneuver (its tf is ignored).
-      params: the crane (dynamics and actuator limits; may be traced or batched).
+      params: the crane (dynamics and actuator limits; may be traced or batched), or
+        `ParameterSamples` (`jaxdp.parameter_range`): the shortest robust maneuver, its plan
+        `plan_robust`'s and feasible on every sample.
       config: planner settings (static); N is fixed, h = tf / N.
       settings: search settings (static).
       check_dt: the true-metric check's step bound [s] up to `settings.tf_range[1]`
         (`search_check`; 1 ms by default, as `plan_batch`).
+      form: the robust plan's form, "samples" or "sensitivity" (static; with
+        `ParameterSamples` only).
 
     Returns:
-      `SearchResult` (see the module docstring for the stages and status codes).
+      `SearchResult` (see the module docstring for the stages and status codes); with
+      samples, its report holds the worst sample's values.
     """
     config = PlannerConfig(*config).validate()
+    _validate_robust(params, form)
     check = search_check(config, float(settings.tf_range[1]), check_dt)
-    return _search(maneuver, params, config, settings, check)
+    return _search(maneuver, params, config, settings, check, form)
 
 
-@functools.partial(jax.jit, static_argnames=("config", "settings", "check"))
-def _search_chunk(m, mass, params, config, settings, check):
+@functools.partial(jax.jit, static_argnames=("config", "settings", "check", "form"))
+def _search_chunk(m, mass, params, config, settings, check, form):
+    if isinstance(params, ParameterSamples):  # the samples' payloads, not the cases'
+        return jax.vmap(lambda mi: _search(mi, params, config, settings, check, form))(m)
     one = lambda mi, wi: _search(mi, params._replace(m=wi), config, settings, check)
     return jax.vmap(one)(m, mass)
 
@@ -611,12 +680,13 @@ def search_tf_batch(
     scenarios: Scenarios,
     config: PlannerConfig = PlannerConfig(),
     settings: TFSearchSettings = TFSearchSettings(),
-    params: CraneParams = CraneParams(),
+    params: CraneParams | ParameterSamples = CraneParams(),
     *,
     chunk_size: int = 256,
     progress: bool = True,
     check_dt: float = 1e-3,
     devices=None,
+    form: str = "samples",
 ) -> SearchResult:
     """Minimum feasible tf of every case (its own tf each, vmapped, in chunks on the batching
     engine, `jaxdp.batching.map_chunks`).
@@ -625,7 +695,9 @@ def search_tf_batch(
       scenarios: the batch (`jaxdp.fleet.Scenarios`); each case's tf is ignored, its payload
         mass replaces params.m.
       config: planner settings (static); settings: search settings (static).
-      params: the crane (limits; m replaced per case).
+      params: the crane (limits; m replaced per case), or `ParameterSamples` for the
+        shortest robust maneuvers (as `search_tf`; the scenarios' payload masses are then not
+        used).
       chunk_size: cases per compiled call (the last chunk is padded, the padding dropped).
         On a GPU the search's cost is its sequential depth (one plan and check per probe,
         up to iterations + polish_steps probes per chunk), so one chunk for the whole batch
@@ -638,16 +710,20 @@ def search_tf_batch(
         deg, `experiments/check_dt_accuracy.py`).
       devices: devices to spread each chunk over along its batch axis (default all local
         devices, as `plan_batch`; the chunk is rounded up to a multiple of their count).
+      form: the robust plan's form (with `ParameterSamples` only).
 
     Returns:
       `SearchResult` of NumPy arrays with a leading axis B.
     """
     config = PlannerConfig(*config).validate()
     settings = TFSearchSettings(*settings).validate()
-    validate_scenarios(scenarios, params, with_tf=False)
-    validate_limits(params)
-    tb = time_bounds(scenarios.maneuver, params, settings)
+    _validate_robust(params, form)
+    crane = _crane(params)
+    validate_scenarios(scenarios, crane, with_tf=False)
+    validate_limits(crane)
+    tb = time_bounds(scenarios.maneuver, crane, settings)
     check = search_check(config, float(np.max(np.asarray(tb.upper))), check_dt)
-    fn = lambda sc: _search_chunk(sc.maneuver, sc.payload_mass, params, config, settings, check)
+    fn = lambda sc: _search_chunk(sc.maneuver, sc.payload_mass, params, config, settings, check,
+                                  form)
     return batching.map_chunks(fn, scenarios, chunk_size=chunk_size, devices=devices,
                                progress=progress, desc="tf search")
