@@ -165,6 +165,15 @@ def test_module_help(capsys):
         (["--maneuver", "B", "--qf=1,2,3"], ["--qf", "4 comma-separated"]),
         (["--maneuver", "B", "--sway0=0,0,95,0"], ["--sway0", "th6", "90"]),
         (["--maneuver", "B", "--sway0=0,inf,0,0"], ["--sway0", "finite"]),
+        (["--maneuver", "B", "--payload-range", "1500", "250"], ["--payload-range", "low <= high"]),
+        (["--maneuver", "B", "--payload-range", "0", "250"], ["--payload-range", "> 0"]),
+        (["--maneuver", "B", "--payload-range", "250", "nan"], ["--payload-range", "finite"]),
+        (["--maneuver", "B", "--payload-range", "250", "1500", "--samples", "0"],
+         ["--samples", ">= 1"]),
+        (["--maneuver", "B", "--payload-range", "250", "1500", "--samples", "17"],
+         ["--samples", "at most 16"]),
+        (["--maneuver", "B", "--payload-range", "500", "500", "--robust-form", "sensitivity"],
+         ["--robust-form", "LO < HI"]),
     ],
 )
 def test_bad_input(args, names, capsys, tmp_path):
@@ -317,3 +326,38 @@ def test_compile_cache_is_filled_then_reused(tmp_path):
             a, b = plain[key][kind], first[key][kind]
             a, b = (list(v.values()) if isinstance(v, dict) else v for v in (a, b))
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15, err_msg=key)
+
+
+def test_robust_plan_is_the_library_plan_judged_across_the_range(tmp_path):
+    out = tmp_path / "robust"
+    rc = cli.main(["plan", "--maneuver", "B", "--steps", "40", "--payload-range", "250", "1500",
+                   "--samples", "3", "--out", str(out), "--quiet"])
+    assert rc == 0
+    s = json.loads((out / "summary.json").read_text())
+    r = s["robust"]
+    assert r["payload_range_kg"] == [250.0, 1500.0] and r["samples"] == 3
+    assert r["placement"] == "gauss" and r["form"] == "samples"
+    assert r["payloads_kg"][0] == 250.0 and r["payloads_kg"][-1] == 1500.0
+    assert set(np.round(r["sample_payloads_kg"], 9)) <= set(np.round(r["payloads_kg"], 9))
+    # the plan is jaxdp.plan_robust's; its residual sway at each payload is the check's
+    samples = jaxdp.parameter_range(count=3, m=(250.0, 1500.0))
+    m = jaxdp.maneuver("B")
+    expected = jaxdp.plan_robust(m, samples, jaxdp.PlannerConfig(steps=40))
+    us = io.read_plan(str(out / "trajectory.npz")).us
+    np.testing.assert_allclose(us, expected.us, rtol=1e-9, atol=1e-12)
+    check = jaxdp.Check.with_step(1e-3, 3.5, 40)
+    for i in (0, len(r["payloads_kg"]) // 2, -1):
+        params = jaxdp.CraneParams()._replace(m=r["payloads_kg"][i])
+        sway = np.degrees(jaxdp.resimulate(us, m, params, check)[0].residual_sway)
+        np.testing.assert_allclose(r["residual_sway_deg"]["dp"][i], sway, rtol=1e-9)
+    worst = max(max(v) for v in r["ratio"])
+    assert r["worst_ratio"] == pytest.approx(worst)
+    dp = r["residual_sway_deg"]["dp"]
+    assert r["worst_residual_sway_deg"] == pytest.approx(max(map(max, dp)))
+
+
+def test_tf_search_refuses_evaluating_robust_plans(capsys):
+    rc = cli.main(["tf-search", "--maneuver", "B", "--payload-range", "250", "1500",
+                   "--evaluate", "mujoco", "--no-files"])
+    assert rc == 2
+    assert "--evaluate" in capsys.readouterr().err

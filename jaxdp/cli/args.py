@@ -27,6 +27,8 @@ __all__ = [
     "maneuver_from_args",
     "safety_bounds",
     "chunk_size_arg",
+    "add_robust_arguments",
+    "robust_samples",
 ]
 
 _DEG = math.pi / 180.0
@@ -39,6 +41,9 @@ _FLAGS = {
     "payload_kg": "--payload",
     "payload_mass": "--payload",
     "bandwidth_hz": "--bandwidth",
+    "m": "--payload-range",
+    "count": "--samples",
+    "form": "--robust-form",
 }
 
 SOLVER_HELP = ("LQ solve per pass: riccati (the DP of eqs. 19-22; iLQR line search) or gramian "
@@ -134,6 +139,47 @@ def add_bounds_arguments(p) -> None:
     p.add_argument("--max-sway", type=float, default=None, metavar="DEG",
                    help="also bound |th5|, |th6| during the maneuver [deg], > 0 (default: no "
                    "bound)")
+
+
+def add_robust_arguments(p) -> None:
+    """--payload-range, --samples, --placement, --robust-form (`jaxdp.plan_robust`)."""
+    from ..planning.robust import FORMS, PLACEMENTS
+
+    g = p.add_argument_group("robust planning (one plan for a range of payloads)")
+    g.add_argument("--payload-range", nargs=2, type=float, metavar=("LO", "HI"), default=None,
+                   help="plan for every payload mass in [LO, HI] kg (0 < LO <= HI) instead of "
+                   "the model's 495 kg, and judge the plan across the range")
+    g.add_argument("--samples", type=int, default=5,
+                   help="payload samples of the robust plan, 1-16 (default 5)")
+    g.add_argument("--placement", default="gauss", choices=PLACEMENTS,
+                   help="where the samples lie: gauss (Gauss-Legendre nodes and weights, "
+                   "default), lobatto (the ends included) or uniform")
+    g.add_argument("--robust-form", default="samples", choices=FORMS,
+                   help="samples (one copy of the crane per sample, default) or sensitivity "
+                   "(the crane at the samples' mean and the derivative of its state in m)")
+
+
+#: The most payload samples `--samples` accepts (each one a copy of the crane in the LQ pass).
+MAX_SAMPLES = 16
+
+
+def robust_samples(args, params):
+    """`ParameterSamples` of --payload-range, --samples and --placement, or None without a
+    range (validated: `jaxdp.parameter_range` names the setting)."""
+    bounds = getattr(args, "payload_range", None)
+    if bounds is None:
+        return None
+    from .. import validation
+    from ..planning.robust import parameter_range
+
+    validation.integer("count", args.samples, 1)
+    if args.samples > MAX_SAMPLES:
+        raise SettingError("--samples", f"--samples must be at most {MAX_SAMPLES}, got "
+                           f"{args.samples}")
+    if args.robust_form == "sensitivity" and bounds[0] == bounds[1]:
+        raise SettingError("--robust-form", "--robust-form sensitivity needs a payload range "
+                           "with LO < HI")
+    return parameter_range(params, count=args.samples, placement=args.placement, m=bounds)
 
 
 def chunk_size_arg(value: str):

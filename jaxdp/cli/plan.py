@@ -64,11 +64,18 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   effort, steps, tf_s, penalty, passes, substeps, dtype, maneuver {name,
   description, custom, q0, qf {th1_deg, .., d4_m}, tf_s, sway0 {th5_deg,
   th5_dot_deg_s, th6_deg, th6_dot_deg_s}}, evaluation, units, jax_version,
-  jaxdp_version, device, x64, files.
+  jaxdp_version, device, x64, files; with --payload-range also robust
+  {payload_range_kg, samples, placement, form, sample_payloads_kg,
+  sample_weights, payloads_kg (the payloads judged: 11 across the range and the
+  samples), residual_sway_deg {quintic, dp: [[th5, th6] per payload]}, ratio,
+  worst_ratio, worst_payload_kg, worst_residual_sway_deg}; the other keys then
+  judge the robust plan with the model's 495 kg, and terminal_state_error is the
+  largest over the samples.
 
 exit codes: 0 ok, 2 bad input, 1 the plan or its simulation is not finite.
 
-example: jaxdp plan --maneuver B --steps 350 --json -
+examples: jaxdp plan --maneuver B --steps 350 --json -
+          jaxdp plan --maneuver B --payload-range 250 1500
 """
 
 
@@ -89,6 +96,7 @@ def add_parser(sub) -> None:
     cli_args.add_output_arguments(p, "out/plan_<MANEUVER>_<METHOD>")
     cli_args.add_dtype_argument(p)
     cli_args.add_bounds_arguments(p)
+    cli_args.add_robust_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -107,14 +115,20 @@ def setup(args):
 def run(args) -> int:
     name, m, params, config, custom = setup(args)
     bounds = cli_args.safety_bounds(args)
-    notice(args, f"jaxdp plan: maneuver {name}, {config.method}, N = {config.steps}: compiling "
-           "the planner and the check on first use")
+    samples = cli_args.robust_samples(args, params)
+    kind = "" if samples is None else (f" robust for {args.payload_range[0]:g}-"
+                                      f"{args.payload_range[1]:g} kg")
+    notice(args, f"jaxdp plan: maneuver {name}, {config.method}{kind}, N = {config.steps}: "
+           "compiling the planner and the check on first use")
     try:
         summary, arrays = plan_summary(name, m, params, config, custom, bounds,
-                                       args.compile_cache)
+                                       args.compile_cache, samples, args.robust_form,
+                                       args.payload_range)
     except PlanFailed as e:
         error(str(e))
         return EXIT_FAILED
+    if samples is not None:
+        summary["robust"].update(samples=samples.count, placement=args.placement)
     if not args.no_files:
         outdir = args.out or os.path.join("out", f"plan_{name}_{config.method}")
         summary["files"] = write_files(outdir, m, summary, arrays)
@@ -148,11 +162,75 @@ def _judge_both(us, quintic_us, m, params, check, steps, bounds):
     return metrics, trajectory, reports
 
 
-def plan_summary(name, m, params, config, custom, bounds=None, cache=None):
+@functools.partial(jax.jit, static_argnames=("config", "form"))
+def _plan_robust_on(m, samples, params, config, form):
+    """`plan_robust`'s plan and its and the quintic's rollouts on the crane `params`: a
+    `Plan` whose terminal_error is the largest over the samples (one value per pass)."""
+    from ..integrate import simulate
+    from ..model.maneuvers import initial_state
+    from ..planning import planner, robust
+
+    r = robust._plan_robust_jit(m, samples, config, form)
+    x0 = initial_state(m).astype(r.us.dtype)
+    run = lambda us: simulate(x0, us, r.h, params, config.substeps, unroll=config.unroll)
+    worst = jnp.full_like(r.cost, jnp.max(r.terminal_error))
+    return planner.Plan(r.us, run(r.us), r.nominal_us, run(r.nominal_us), r.h, r.cost, worst,
+                        r.iterations, r.converged, r.finite)
+
+
+@functools.partial(jax.jit, static_argnames=("check",))
+def _judge_payloads(us, quintic_us, m, params, masses, check):
+    """Residual sway (2, M, 2) [rad] of the quintic (0) and the plan (1) with each payload
+    mass, and whether each simulation stayed finite (2, M)."""
+    from ..metrics import resimulate
+
+    one = lambda u, w: resimulate(u, m, params._replace(m=w), check)[0]
+    metrics = jax.vmap(lambda u: jax.vmap(lambda w: one(u, w))(masses))(
+        jnp.stack([quintic_us, us]))
+    return metrics.residual_sway, metrics.finite
+
+
+#: Payloads across a --payload-range at which the plans are judged.
+RANGE_POINTS = 11
+
+
+def _payload_block(p, m, params, samples, form, check, cache, payload_range) -> dict:
+    """The "robust" summary block: the plan and the quintic judged across the range."""
+    masses_np = np.asarray(samples.params.m, float)
+    lo, hi = (float(v) for v in payload_range)
+    grid = np.unique(np.concatenate([np.linspace(lo, hi, RANGE_POINTS), masses_np]))
+    masses = jnp.asarray(grid, p.us.dtype)
+    sway, finite = (np.asarray(v) for v in compiled.call(
+        "judge-payloads", lambda *a: _judge_payloads(*a, check),
+        (p.us, p.nominal_us, m, params, masses), (check,), cache))
+    if not finite.all():
+        bad = grid[~finite.all(axis=0)]
+        raise PlanFailed(f"the simulation is not finite with payloads {bad.tolist()} kg")
+    deg = sway * units.DEG_PER_RAD
+    ratio = sway[1] / np.where(sway[0] > 0, sway[0], np.nan)
+    worst = int(np.nanargmax(ratio.max(axis=1)))
+    return {
+        "payload_range_kg": [lo, hi],
+        "form": form,
+        "sample_payloads_kg": masses_np.tolist(),
+        "sample_weights": np.asarray(samples.weights, float).tolist(),
+        "payloads_kg": grid.tolist(),
+        "residual_sway_deg": {"quintic": deg[0].tolist(), "dp": deg[1].tolist()},
+        "ratio": [[finite_or_none(v) for v in r] for r in ratio],
+        "worst_ratio": finite_or_none(float(np.nanmax(ratio))),
+        "worst_payload_kg": float(grid[worst]),
+        "worst_residual_sway_deg": float(deg[1].max()),
+    }
+
+
+def plan_summary(name, m, params, config, custom, bounds=None, cache=None, samples=None,
+                 form="samples", payload_range=None):
     """Plan, judge the plan and its quintic; return (summary dict, arrays dict). Raises
     PlanFailed. The summary's keys carry their units (`jaxdp.units`); the arrays are SI.
     `cache`: the compilation cache's folder, where the planner and the check are kept as
-    exported programs (`jaxdp.cli.compiled`), or None."""
+    exported programs (`jaxdp.cli.compiled`), or None. `samples`: `ParameterSamples` for a
+    robust plan (`jaxdp.plan_robust` in `form`), judged on `params` as any plan and across
+    `payload_range` (lo, hi) kg, default the samples' (the summary's "robust" block)."""
     from .._version import __version__
     from ..limits import CONSTRAINT_NAMES, LimitReport, SafetyBounds
     from ..metrics import Check, Metrics, Trajectory
@@ -160,8 +238,13 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None):
     from ..planning import planner
 
     bounds = SafetyBounds() if bounds is None else bounds
-    plan = lambda: planner.Plan(*compiled.call(
-        "plan", lambda m_, p_: planner.plan(m_, p_, config), (m, params), config, cache))
+    if samples is None:
+        plan = lambda: planner.Plan(*compiled.call(
+            "plan", lambda m_, p_: planner.plan(m_, p_, config), (m, params), config, cache))
+    else:
+        plan = lambda: planner.Plan(*compiled.call(
+            "plan-robust", lambda m_, s_, p_: tuple(_plan_robust_on(m_, s_, p_, config, form)),
+            (m, samples, params), (config, form), cache))
     p, first = _timed(plan)
     p, second = _timed(plan)
     where = (
@@ -254,6 +337,11 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None):
         "x64": bool(jax.config.jax_enable_x64),
         "files": {},
     }
+    if samples is not None:
+        if payload_range is None:
+            payload_range = (np.min(samples.params.m), np.max(samples.params.m))
+        summary["robust"] = _payload_block(p, m, params, samples, form, check, cache,
+                                           payload_range)
     arrays = {
         "us": p.us,
         "xs": p.xs,
@@ -359,11 +447,29 @@ def format_table(summary: dict) -> str:
     )
     if "feasibility" in s:
         lines.extend(_feasibility_lines(s))
+    if "robust" in s:
+        lines.extend(_robust_lines(s["robust"]))
     lines.append(
         f"time: plan {s['plan_seconds']:.4f} s (jitted, second call); first call "
         f"{s['first_call_seconds']:.2f} s (compile ~{s['compile_seconds']:.2f} s)"
     )
     return "\n".join(lines + files_line(s))
+
+
+def _robust_lines(r: dict) -> list[str]:
+    lo, hi = r["payload_range_kg"]
+    head = (f"robust plan for {lo:g}-{hi:g} kg ({r['samples']} {r['placement']} samples, "
+            f"form {r['form']}), judged at {len(r['payloads_kg'])} payloads:")
+    lines = [head, f"  {'payload [kg]':<14}{'quintic [deg]':>14}{'dp [deg]':>12}{'dp/quintic':>12}"]
+    for w, q, d, ratio in zip(r["payloads_kg"], r["residual_sway_deg"]["quintic"],
+                              r["residual_sway_deg"]["dp"], r["ratio"]):
+        worst = max((v for v in ratio if v is not None), default=float("nan"))
+        lines.append(f"  {w:<14g}{max(q):>14.4g}{max(d):>12.4g}{worst:>12.3g}")
+    lines.append(f"  worst: {r['worst_residual_sway_deg']:.3g} deg, "
+                 f"{100 * r['worst_ratio']:.3g} % of the quintic (at {r['worst_payload_kg']:g} "
+                 "kg); a robust plan accelerates harder: jaxdp tf-search --payload-range finds "
+                 "its shortest feasible tf")
+    return lines
 
 
 def _feasibility_lines(s: dict) -> list[str]:

@@ -47,11 +47,18 @@ JSON keys: names, tf_min [s] (one per maneuver; null if none), status (converged
   binding (the constraint closest to its bound at tf_min), feasible, gradient_steps,
   probes, distance_m, settings, limits, seconds, device, files.
 
+With --payload-range LO HI the plan at each tf is the robust plan for payloads in
+[LO, HI] kg (jaxdp.plan_robust, --samples, --placement, --robust-form) and it is
+feasible only if it is on every payload sample: the shortest robust maneuver. The
+JSON then has robust {payload_range_kg, samples, placement, form,
+sample_payloads_kg}, and its residual sway and limit use are the worst sample's.
+
 exit codes: 0 ok (also when some maneuvers are infeasible: see status), 2 bad input,
   1 no finite plan at all.
 
 examples: jaxdp tf-search --maneuver A B C --json -
           jaxdp tf-search --n 20 --seed 1 --method lnt --steps 100
+          jaxdp tf-search --maneuver B --payload-range 250 1500 --check-dt 0.02
 """
 
 
@@ -120,6 +127,7 @@ def add_parser(sub) -> None:
                    "table then goes to stderr)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--quiet", action="store_true", help="print no table")
+    cli_args.add_robust_arguments(t)
     t.set_defaults(func=run)
 
 
@@ -170,12 +178,19 @@ def run(args) -> int:
 
     hinge = args.hinge or ("physical" if args.evaluate else "paper")
     params = CraneParams().with_hinge(hinge)
+    samples = cli_args.robust_samples(args, params)
+    if samples is not None and args.evaluate:
+        from ..validation import SettingError
+
+        raise SettingError("--evaluate", "--evaluate executes single-payload plans; it cannot "
+                           "be combined with --payload-range")
     log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if not args.quiet else None
     notice(args, f"jaxdp tf-search: {len(names)} maneuver{'s' if len(names) != 1 else ''}, "
            f"method {config.method}, N = {config.steps}: compiling the search on the first chunk")
     t0 = time.perf_counter()
-    r = tf.search_tf_batch(scen, config, settings, params, chunk_size=args.chunk_size,
-                           progress=not args.no_progress, check_dt=check_dt)
+    r = tf.search_tf_batch(scen, config, settings, params if samples is None else samples,
+                           chunk_size=args.chunk_size, progress=not args.no_progress,
+                           check_dt=check_dt, form=args.robust_form)
     seconds = time.perf_counter() - t0
     distance = np.asarray(tip_distance(scen.maneuver, params))
     rep = r.report
@@ -231,6 +246,12 @@ def run(args) -> int:
         "device": device_name(),
         "files": {},
     }
+    if samples is not None:
+        summary["robust"] = {
+            "payload_range_kg": [float(v) for v in args.payload_range],
+            "samples": samples.count, "placement": args.placement, "form": args.robust_form,
+            "sample_payloads_kg": [float(v) for v in np.asarray(samples.params.m)],
+            "judged": "every value is the worst sample's; a plan is feasible on every sample"}
     sim = None
     if args.evaluate:
         if log:
@@ -293,6 +314,11 @@ def format_tf_search_table(s: dict) -> str:
         f"(N = {s['steps']}, {s.get('hinge', 'paper')} hinge), {bound}; "
         f"limits v {show(vl, ' deg/s, m/s')}, "
         f"a {show(al, ' deg/s^2, m/s^2')} (th1/th2/th3/d4)",
+        *([] if "robust" not in s else [
+            f"robust for {s['robust']['payload_range_kg'][0]:g}-"
+            f"{s['robust']['payload_range_kg'][1]:g} kg ({s['robust']['samples']} "
+            f"{s['robust']['placement']} samples, form {s['robust']['form']}): feasible on "
+            "every sample, the worst sample's values"]),
         f"{'case':<6}{'tf_min [s]':>11}{'warm [s]':>10}  {'status':<16}{'binding':<20}"
         f"{'residual th5/th6 [deg]':>24}{'max v use':>11}{'max a use':>11}",
     ]
