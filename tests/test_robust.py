@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import jaxdp
+from jaxdp.fleet.batch import batch_check
 from jaxdp.integrate import simulate
 from jaxdp.model.maneuvers import goal_state, initial_state
 from jaxdp.planning import models, robust
@@ -275,3 +276,23 @@ def test_minimum_tf_search_finds_the_shortest_robust_maneuver():
 
     assert all(feasible_on_every_sample(tf_min))
     assert not all(feasible_on_every_sample(tf_min / (1 + 3e-3)))
+
+
+def test_plan_batch_plans_robustly_and_judges_each_case_with_its_own_payload():
+    s = jaxdp.parameter_range(P, count=2, m=(250.0, 1500.0))
+    config = jaxdp.PlannerConfig(steps=N, passes=3)
+    payloads = np.array([300.0, 900.0, 1400.0])
+    ms = jaxdp.stack_maneuvers([jaxdp.maneuver(n) for n in "ABB"])
+    scenarios = jaxdp.Scenarios(ms, jnp.asarray(payloads))
+    out = jaxdp.plan_batch(scenarios, config, P, samples=s, keep_plans=True, progress=False)
+    check = batch_check(scenarios, config)
+    for i, name in enumerate("ABB"):
+        m = jaxdp.maneuver(name)
+        one = jaxdp.plan_robust(m, s, config)
+        np.testing.assert_allclose(out.us[i], one.us, rtol=1e-6, atol=1e-9)
+        sway = jaxdp.resimulate(out.us[i], m, P._replace(m=payloads[i]), check)[0].residual_sway
+        np.testing.assert_allclose(out.residual_sway[i], sway, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(out.terminal_error[i], np.max(one.terminal_error),
+                                   rtol=1e-5)
+    np.testing.assert_array_equal(out.us[1], out.us[2])  # the payload is not the plan's
+    assert not np.allclose(out.residual_sway[1], out.residual_sway[2])

@@ -27,9 +27,13 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from .. import batching, validation
+from ..integrate import simulate
 from ..metrics import Check, judge
+from ..model.maneuvers import initial_state
 from ..model.params import CraneParams
-from ..planning.planner import PlannerConfig, plan
+from ..planning.planner import Plan, PlannerConfig, plan
+from ..planning.robust import FORMS, ParameterSamples, validate_samples
+from ..planning.robust import _plan_robust_jit as plan_robust_traced
 from .scenarios import Scenarios, validate_scenarios
 
 __all__ = [
@@ -84,9 +88,23 @@ class BatchResult(NamedTuple):
         return cls(**fields, ok=np.asarray(arrays["status"]) == 0)
 
 
-def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, keep_plans: bool):
+def _robust_case_plan(m, p, samples, config, form) -> Plan:
+    """`plan_robust`'s plan for `samples`, as a `Plan` whose rollouts are on the case's own
+    crane `p` (the payload the plan was not told) and whose terminal error is the samples'
+    largest."""
+    r = plan_robust_traced(m, samples, config, form)
+    x0 = initial_state(m).astype(r.us.dtype)
+    run = lambda us: simulate(x0, us, r.h, p, config.substeps, unroll=config.unroll)
+    worst = jnp.full_like(r.cost, jnp.max(r.terminal_error))
+    return Plan(r.us, run(r.us), r.nominal_us, run(r.nominal_us), r.h, r.cost, worst,
+                r.iterations, r.converged, r.finite)
+
+
+def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, keep_plans: bool,
+          samples: ParameterSamples | None = None, form: str = "samples"):
     p = params._replace(m=mass)
-    dp = plan(m, p, config)
+    dp = plan(m, p, config) if samples is None else _robust_case_plan(m, p, samples, config,
+                                                                       form)
     # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
     both = jax.vmap(
         lambda xs, us: judge(xs, us, m, p, check, config.substeps, config.unroll)[0]
@@ -111,9 +129,10 @@ def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, kee
     return out
 
 
-@functools.partial(jax.jit, static_argnames=("config", "check", "keep_plans"))
-def _plan_chunk(m, mass, params, config, check, keep_plans):
-    return jax.vmap(lambda mi, wi: _case(mi, wi, params, config, check, keep_plans))(m, mass)
+@functools.partial(jax.jit, static_argnames=("config", "check", "keep_plans", "form"))
+def _plan_chunk(m, mass, params, config, check, keep_plans, samples=None, form="samples"):
+    return jax.vmap(lambda mi, wi: _case(mi, wi, params, config, check, keep_plans, samples,
+                                         form))(m, mass)
 
 
 def batch_check(scenarios: Scenarios, config: PlannerConfig, check_dt: float = 1e-3) -> Check:
@@ -123,11 +142,12 @@ def batch_check(scenarios: Scenarios, config: PlannerConfig, check_dt: float = 1
 
 
 def chunk_planner(config: PlannerConfig, params: CraneParams, check: Check,
-                  keep_plans: bool = False) -> Callable:
+                  keep_plans: bool = False, samples: ParameterSamples | None = None,
+                  form: str = "samples") -> Callable:
     """The function `plan_batch` maps over chunks: Scenarios chunk -> dict of per-case arrays
     (`BatchResult`'s fields but `ok`; "us" only with keep_plans)."""
     return lambda sc: _plan_chunk(sc.maneuver, sc.payload_mass, params, config, check,
-                                  keep_plans)
+                                  keep_plans, samples, form)
 
 
 # --------------------------------------------------------------------------- chunk sizing
@@ -147,6 +167,8 @@ def chunk_bytes_per_case(
     keep_plans: bool = False,
     check_dt: float = 1e-3,
     probe_per_device: int = 16,
+    samples: ParameterSamples | None = None,
+    form: str = "samples",
 ) -> float:
     """Device memory a case of a `plan_batch` chunk takes [bytes], from XLA's own account.
 
@@ -155,6 +177,7 @@ def chunk_bytes_per_case(
     temporaries, arguments and outputs, per device) by the cases a device. Fixed costs are
     counted per case too, so the figure is an upper bound; it is proportional to the chunk
     (LNT, N = 350, float64 on the CPU: 3.21 MB a case at 16 and at 256 cases, 0.46 MB fused).
+    With `samples` (robust plans) the chunk holds S copies of the crane a case.
     """
     config = PlannerConfig(*config).validate()
     mesh = batching.batch_mesh(devices)
@@ -163,7 +186,7 @@ def chunk_bytes_per_case(
     sc = batching.shard(jax.tree.map(np.asarray, scenarios.take(np.arange(probe) %
                                                                 scenarios.size)), mesh)
     compiled = _plan_chunk.lower(sc.maneuver, sc.payload_mass, params, config, check,
-                                 keep_plans).compile()
+                                 keep_plans, samples, form).compile()
     ma = compiled.memory_analysis()
     ma = ma[0] if isinstance(ma, (list, tuple)) else ma
     total = ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes
@@ -183,6 +206,8 @@ def auto_chunk_size(
     bytes_per_case: float | None = None,
     max_per_device: int = AUTO_MAX_PER_DEVICE,
     log=None,
+    samples: ParameterSamples | None = None,
+    form: str = "samples",
 ) -> int:
     """A `plan_batch` chunk size sized to the devices' free memory (`chunk_size="auto"`).
 
@@ -194,7 +219,8 @@ def auto_chunk_size(
     device.
 
     Args:
-      scenarios, config, params, devices, keep_plans, check_dt: as for `plan_batch`.
+      scenarios, config, params, devices, keep_plans, check_dt, samples, form: as for
+        `plan_batch`.
       memory_fraction: the share of free memory the chunk's buffers may take, in (0, 1].
       memory_bytes: free memory a device [bytes] instead of the measured one.
       bytes_per_case: memory a case [bytes] instead of compiling the probe.
@@ -214,7 +240,8 @@ def auto_chunk_size(
         memory_bytes = min(batching.free_memory_bytes(d) for d in mesh.devices.flat)
     if bytes_per_case is None:
         bytes_per_case = chunk_bytes_per_case(scenarios, config, params, devices=devices,
-                                              keep_plans=keep_plans, check_dt=check_dt)
+                                              keep_plans=keep_plans, check_dt=check_dt,
+                                              samples=samples, form=form)
     chunk = batching.chunk_for_memory(bytes_per_case, memory_fraction * memory_bytes, n_dev, b,
                                       max_per_device)
     if log is not None:
@@ -256,6 +283,8 @@ def plan_batch(
     on_chunk: Callable | None = None,
     store: batching.ChunkStore | None = None,
     check_dt: float = 1e-3,
+    samples: ParameterSamples | None = None,
+    form: str = "samples",
 ) -> BatchResult:
     """Plan and judge every case of `scenarios` (see the module docstring).
 
@@ -279,19 +308,28 @@ def plan_batch(
         judged and only the window is simulated; above 5 ms the window is sampled every
         check_dt. 0.02 at N = 350: about 5 times cheaper than 1 ms, residual sway within
         5e-4 deg of it on random maneuvers (`experiments/check_dt_accuracy.py`).
+      samples: `ParameterSamples` (`jaxdp.parameter_range`): every case's plan is the robust
+        plan for them (`jaxdp.plan_robust`), judged with the case's own payload, which the
+        plan is not told; terminal_error is then the samples' largest.
+      form: the robust plan's form, "samples" or "sensitivity" (with `samples` only).
 
     Returns:
       `BatchResult` (NumPy arrays).
     """
     config = PlannerConfig(*config).validate()
     validate_scenarios(scenarios, params)
+    validation.choice("form", form, FORMS)
+    if samples is not None:
+        validate_samples(samples)
     check = batch_check(scenarios, config, check_dt)
     chunk_size = resolve_chunk_size(chunk_size, scenarios, config, params, devices=devices,
-                                    keep_plans=keep_plans, check_dt=check_dt)
+                                    keep_plans=keep_plans, check_dt=check_dt,
+                                    samples=samples, form=form)
     report = None
     if on_chunk is not None:
         report = lambda lo, hi, out: on_chunk(lo, hi, BatchResult.from_arrays(out))
-    out = batching.map_chunks(chunk_planner(config, params, check, keep_plans), scenarios,
+    out = batching.map_chunks(chunk_planner(config, params, check, keep_plans, samples, form),
+                              scenarios,
                               chunk_size=chunk_size, devices=devices, progress=progress,
                               desc="planning", on_chunk=report, store=store)
     return BatchResult.from_arrays(out)
