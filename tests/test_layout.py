@@ -17,6 +17,7 @@ LAYERS = [
     {"jaxdp.planning"},
     {"jaxdp.metrics"},
     {"jaxdp.limits"},
+    {"jaxdp.control"},
     {"jaxdp.simulator", "jaxdp.experimental"},
     {"jaxdp.fleet"},
     {"jaxdp.search"},
