@@ -111,6 +111,7 @@ nav:
       - jaxdp.planning: api/planning.md
       - jaxdp.metrics: api/metrics.md
       - jaxdp.limits: api/limits.md
+      - jaxdp.control: api/control.md
       - jaxdp.simulator: api/simulator.md
       - jaxdp.fleet: api/fleet.md
       - jaxdp.search: api/search.md
