@@ -174,6 +174,9 @@ def test_module_help(capsys):
          ["--samples", "at most 16"]),
         (["--maneuver", "B", "--payload-range", "500", "500", "--robust-form", "sensitivity"],
          ["--robust-form", "LO < HI"]),
+        (["--maneuver", "B", "--shaper", "zvd", "--shaper-timing", "same-tf"],
+         ["--shaper-timing", "longer than the shaper"]),
+        (["--maneuver", "B", "--shaper", "zvx"], ["--shaper"]),
     ],
 )
 def test_bad_input(args, names, capsys, tmp_path):
@@ -361,3 +364,26 @@ def test_tf_search_refuses_evaluating_robust_plans(capsys):
                    "--evaluate", "mujoco", "--no-files"])
     assert rc == 2
     assert "--evaluate" in capsys.readouterr().err
+
+
+def test_shaper_baseline_is_judged_as_the_library_judges_it(tmp_path):
+    from jaxdp.planning import shaping
+
+    js = tmp_path / "shaped.json"
+    rc = cli.main(["plan", "--maneuver", "B", "--steps", str(STEPS), "--shaper", "zv",
+                   "--no-files", "--json", str(js), "--quiet"])
+    assert rc == 0
+    s = json.loads(js.read_text())
+    b = s["shaper"]
+    assert b["kind"] == "zv" and b["timing"] == "extended" and b["design_payload_kg"] == 495.0
+    m = jaxdp.maneuver("B")
+    modes = shaping.sway_modes(m.qf, jaxdp.CraneParams())
+    us, tf = shaping.shaped_quintic(m, shaping.design("zv", modes), STEPS, "extended")
+    assert b["tf_s"] == pytest.approx(tf) and b["tf_s"] == pytest.approx(3.5 + b["shaper_s"])
+    check = jaxdp.Check.with_step(1e-3, tf, STEPS)
+    sway = np.degrees(jaxdp.resimulate(us, m._replace(tf=tf), check=check)[0].residual_sway)
+    np.testing.assert_allclose(b["residual_sway_deg"], sway, rtol=1e-9)
+    q = s["residual_sway_deg"]["quintic"]
+    assert b["ratio"] == pytest.approx([sway[0] / q[0], sway[1] / q[1]])
+    assert max(b["limit_use"]["acceleration"].values()) < 1.0  # slower than the quintic
+    assert b["feasible"] is bool(max(sway) <= 0.5)  # within the limits: the sway decides

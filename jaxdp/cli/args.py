@@ -29,6 +29,7 @@ __all__ = [
     "chunk_size_arg",
     "add_robust_arguments",
     "robust_samples",
+    "add_shaper_arguments",
 ]
 
 _DEG = math.pi / 180.0
@@ -44,6 +45,7 @@ _FLAGS = {
     "m": "--payload-range",
     "count": "--samples",
     "form": "--robust-form",
+    "timing": "--shaper-timing",
 }
 
 SOLVER_HELP = ("LQ solve per pass: riccati (the DP of eqs. 19-22; iLQR line search) or gramian "
@@ -157,6 +159,20 @@ def add_robust_arguments(p) -> None:
     g.add_argument("--robust-form", default="samples", choices=FORMS,
                    help="samples (one copy of the crane per sample, default) or sensitivity "
                    "(the crane at the samples' mean and the derivative of its state in m)")
+
+
+def add_shaper_arguments(p) -> None:
+    """--shaper, --shaper-timing (the input-shaping baseline, `jaxdp.planning.shaping`)."""
+    from ..planning.shaping import SHAPERS, TIMINGS
+
+    g = p.add_argument_group("input-shaping baseline")
+    g.add_argument("--shaper", default=None, choices=SHAPERS,
+                   help="also judge the quintic shaped by a two-mode shaper (zv, zvd, ei), "
+                   "designed on the sway modes at the goal for the model's payload (the middle "
+                   "of --payload-range if given)")
+    g.add_argument("--shaper-timing", default="extended", choices=TIMINGS,
+                   help="extended (the quintic's tf plus the shaper's length, default) or "
+                   "same-tf (the quintic shortened so that the shaped motion takes tf)")
 
 
 #: The most payload samples `--samples` accepts (each one a copy of the crane in the LQ pass).

@@ -70,12 +70,16 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   samples), residual_sway_deg {quintic, dp: [[th5, th6] per payload]}, ratio,
   worst_ratio, worst_payload_kg, worst_residual_sway_deg}; the other keys then
   judge the robust plan with the model's 495 kg, and terminal_state_error is the
-  largest over the samples.
+  largest over the samples. With --shaper also shaper {kind, timing,
+  design_payload_kg, tf_s, shaper_s, residual_sway_deg, ratio (to the quintic of
+  tf), feasible, limit_use {velocity, acceleration}; with --payload-range
+  residual_sway_deg_by_payload, ratio_by_payload, worst_ratio}.
 
 exit codes: 0 ok, 2 bad input, 1 the plan or its simulation is not finite.
 
 examples: jaxdp plan --maneuver B --steps 350 --json -
           jaxdp plan --maneuver B --payload-range 250 1500
+          jaxdp plan --maneuver B --shaper zvd   # beside input shaping
 """
 
 
@@ -97,6 +101,7 @@ def add_parser(sub) -> None:
     cli_args.add_dtype_argument(p)
     cli_args.add_bounds_arguments(p)
     cli_args.add_robust_arguments(p)
+    cli_args.add_shaper_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -116,6 +121,10 @@ def run(args) -> int:
     name, m, params, config, custom = setup(args)
     bounds = cli_args.safety_bounds(args)
     samples = cli_args.robust_samples(args, params)
+    shaped = None
+    if args.shaper is not None:  # before planning: a shaper longer than tf is an input error
+        shaped = shaped_baseline(m, params, config.steps, args.shaper, args.shaper_timing,
+                                 args.payload_range)
     kind = "" if samples is None else (f" robust for {args.payload_range[0]:g}-"
                                       f"{args.payload_range[1]:g} kg")
     notice(args, f"jaxdp plan: maneuver {name}, {config.method}{kind}, N = {config.steps}: "
@@ -123,7 +132,7 @@ def run(args) -> int:
     try:
         summary, arrays = plan_summary(name, m, params, config, custom, bounds,
                                        args.compile_cache, samples, args.robust_form,
-                                       args.payload_range)
+                                       args.payload_range, shaped)
     except PlanFailed as e:
         error(str(e))
         return EXIT_FAILED
@@ -223,14 +232,78 @@ def _payload_block(p, m, params, samples, form, check, cache, payload_range) -> 
     }
 
 
+def shaped_baseline(m, params, steps, kind, timing, payload_range=None) -> dict:
+    """The input-shaping baseline: the quintic shaped by a two-mode `kind` shaper designed on
+    the sway modes at the goal for params.m (the middle of `payload_range` if given), in
+    `timing` (`jaxdp.planning.shaping`). Raises `SettingError` if it does not fit."""
+    from ..planning import shaping
+
+    design_mass = float(params.m) if payload_range is None else 0.5 * sum(payload_range)
+    shaper = shaping.design(kind, shaping.sway_modes(m.qf, params._replace(m=design_mass)))
+    us, tf = shaping.shaped_quintic(m, shaper, steps, timing)
+    return dict(kind=kind, timing=timing, design_payload_kg=design_mass, us=us, tf=tf,
+                shaper_seconds=float(shaper.duration))
+
+
+@functools.partial(jax.jit, static_argnames=("check", "steps", "bounds"))
+def _judge_shaped(us, m, params, masses, check, steps, bounds):
+    """The shaped quintic's metrics and `LimitReport` on `params`, and its residual sway with
+    each of `masses` (M, 2)."""
+    from ..limits import limit_report
+    from ..metrics import resimulate
+
+    metrics, trajectory = resimulate(us, m, params, check)
+    report = limit_report(metrics, trajectory, steps, params, bounds)
+    by_mass = jax.vmap(lambda w: resimulate(us, m, params._replace(m=w), check)[0]
+                       .residual_sway)(masses)
+    return metrics.residual_sway, metrics.finite, report.constraints, report.feasible, by_mass
+
+
+def _shaper_block(shaped, m, params, config, bounds, quintic_deg, robust, cache) -> dict:
+    """The "shaper" summary block: the shaped quintic judged as the plan is."""
+    from ..metrics import Check
+
+    tf = shaped["tf"]
+    ms = m._replace(tf=jnp.asarray(tf, m.q0.dtype))
+    check = Check.with_step(1e-3, tf, config.steps)
+    masses = np.asarray(robust["payloads_kg"] if robust else [float(params.m)], float)
+    residual, finite, constraints, feasible, by_mass = (np.asarray(v) for v in compiled.call(
+        "judge-shaped", lambda *a: _judge_shaped(*a, check, config.steps, bounds),
+        (jnp.asarray(shaped["us"]), ms, params, jnp.asarray(masses, m.q0.dtype)),
+        (check, config.steps, bounds), cache))
+    if not bool(finite):
+        raise PlanFailed("the simulation of the shaped quintic is not finite")
+    deg = (residual * units.DEG_PER_RAD).tolist()
+    block = {
+        "kind": shaped["kind"], "timing": shaped["timing"],
+        "design_payload_kg": shaped["design_payload_kg"], "tf_s": float(tf),
+        "shaper_s": shaped["shaper_seconds"], "residual_sway_deg": deg,
+        "ratio": [finite_or_none(d / q) if q > 0 else None for d, q in zip(deg, quintic_deg)],
+        "feasible": bool(feasible),
+        "limit_use": {kind: dict(zip(JOINT_NAMES, (constraints[sl] + 1.0).tolist()))
+                      for kind, sl in (("velocity", slice(0, 4)),
+                                       ("acceleration", slice(4, 8)))},
+    }
+    if robust:
+        q = np.asarray(robust["residual_sway_deg"]["quintic"], float)
+        d = by_mass * units.DEG_PER_RAD
+        ratio = d / np.where(q > 0, q, np.nan)
+        block.update(residual_sway_deg_by_payload=d.tolist(),
+                     ratio_by_payload=[[finite_or_none(v) for v in r] for r in ratio],
+                     worst_ratio=finite_or_none(float(np.nanmax(ratio))))
+    return block
+
+
 def plan_summary(name, m, params, config, custom, bounds=None, cache=None, samples=None,
-                 form="samples", payload_range=None):
+                 form="samples", payload_range=None, shaped=None):
     """Plan, judge the plan and its quintic; return (summary dict, arrays dict). Raises
     PlanFailed. The summary's keys carry their units (`jaxdp.units`); the arrays are SI.
     `cache`: the compilation cache's folder, where the planner and the check are kept as
     exported programs (`jaxdp.cli.compiled`), or None. `samples`: `ParameterSamples` for a
     robust plan (`jaxdp.plan_robust` in `form`), judged on `params` as any plan and across
-    `payload_range` (lo, hi) kg, default the samples' (the summary's "robust" block)."""
+    `payload_range` (lo, hi) kg, default the samples' (the summary's "robust" block).
+    `shaped`: the input-shaping baseline (`shaped_baseline`), judged beside the quintic (the
+    "shaper" block)."""
     from .._version import __version__
     from ..limits import CONSTRAINT_NAMES, LimitReport, SafetyBounds
     from ..metrics import Check, Metrics, Trajectory
@@ -342,6 +415,9 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
             payload_range = (np.min(samples.params.m), np.max(samples.params.m))
         summary["robust"] = _payload_block(p, m, params, samples, form, check, cache,
                                            payload_range)
+    if shaped is not None:
+        summary["shaper"] = _shaper_block(shaped, m, params, config, bounds, residual["quintic"],
+                                          summary.get("robust"), cache)
     arrays = {
         "us": p.us,
         "xs": p.xs,
@@ -449,11 +525,28 @@ def format_table(summary: dict) -> str:
         lines.extend(_feasibility_lines(s))
     if "robust" in s:
         lines.extend(_robust_lines(s["robust"]))
+    if "shaper" in s:
+        lines.extend(_shaper_lines(s["shaper"]))
     lines.append(
         f"time: plan {s['plan_seconds']:.4f} s (jitted, second call); first call "
         f"{s['first_call_seconds']:.2f} s (compile ~{s['compile_seconds']:.2f} s)"
     )
     return "\n".join(lines + files_line(s))
+
+
+def _shaper_lines(b: dict) -> list[str]:
+    r, ratio = b["residual_sway_deg"], b["ratio"]
+    acc = b["limit_use"]["acceleration"]
+    shown = lambda v: "-" if v is None else f"{v:.3g}"
+    lines = [f"input shaping: {b['kind'].upper()} ({b['timing']}, designed for "
+             f"{b['design_payload_kg']:g} kg), tf {b['tf_s']:.4g} s: residual sway th5 / th6 "
+             f"{r[0]:.3g} / {r[1]:.3g} deg ({shown(ratio[0])} / {shown(ratio[1])} of the "
+             f"quintic), {'feasible' if b['feasible'] else 'NOT feasible'}, acceleration use "
+             f"{100 * max(acc.values()):.0f} %"]
+    if "worst_ratio" in b:
+        lines.append(f"  across the payload range: worst {100 * b['worst_ratio']:.3g} % of the "
+                     "quintic")
+    return lines
 
 
 def _robust_lines(r: dict) -> list[str]:
