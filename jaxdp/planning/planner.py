@@ -202,12 +202,12 @@ def _lq_pass(model: models.PlanningModel, xs_hat, us_hat, input_offset, terminal
     s = model.scale
     if s is not None:
         terminal_offset, z0 = s * terminal_offset, s * z0
+    jac = lambda x, u: _scaled(s, *model.jacobians(x, u))
     if config.fused:  # A_k, B_k formed inside the Gramian's scan, never stored
-        jac = lambda x, u: _scaled(s, *model.jacobians(x, u))
         return lq.LQStep(solve_terminal_lq_fused(jac, xs_hat, us_hat, input_offset,
                                                  terminal_offset, w, config.penalty, z0,
                                                  config.unroll).v)
-    A, B = _scaled(s, *jax.vmap(model.jacobians)(xs_hat[: us_hat.shape[0]], us_hat))
+    A, B = jax.vmap(jac)(xs_hat[: us_hat.shape[0]], us_hat)
     problem = lq.PenaltyProblem(A, B, input_offset, terminal_offset, w,
                                 jnp.asarray(config.penalty, A.dtype), z0)
     return lq.solve(problem, config.solver, config.parallel, config.unroll)
