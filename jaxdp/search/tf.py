@@ -669,7 +669,7 @@ def search_tf(
 
 
 @functools.partial(jax.jit, static_argnames=("config", "settings", "check", "form"))
-def _search_chunk(m, mass, params, config, settings, check, form):
+def _search_chunk(m, mass, params, config, settings, check, form="samples"):
     if isinstance(params, ParameterSamples):  # the samples' payloads, not the cases'
         return jax.vmap(lambda mi: _search(mi, params, config, settings, check, form))(m)
     one = lambda mi, wi: _search(mi, params._replace(m=wi), config, settings, check)
