@@ -258,7 +258,7 @@ def test_derivative_in_tf_matches_finite_differences(form):
 def test_minimum_tf_search_finds_the_shortest_robust_maneuver():
     # The robust tf_min: its plan feasible on every sample, re-judged sample by sample with
     # the library's check; a little shorter, some sample (or a limit) fails.
-    config = jaxdp.PlannerConfig(steps=40)
+    config = jaxdp.PlannerConfig(steps=40, method="lnt")  # LNT: a third of the compile time
     s = jaxdp.parameter_range(P, count=3, m=(250.0, 1500.0))
     settings = jaxdp.TFSearchSettings(rtol=1e-3)
     r = jaxdp.search_tf(B, s, config, settings, check_dt=0.02)
