@@ -171,22 +171,6 @@ def _judge_both(us, quintic_us, m, params, check, steps, bounds):
     return metrics, trajectory, reports
 
 
-@functools.partial(jax.jit, static_argnames=("config", "form"))
-def _plan_robust_on(m, samples, params, config, form):
-    """`plan_robust`'s plan and its and the quintic's rollouts on the crane `params`: a
-    `Plan` whose terminal_error is the largest over the samples (one value per pass)."""
-    from ..integrate import simulate
-    from ..model.maneuvers import initial_state
-    from ..planning import planner, robust
-
-    r = robust._plan_robust_jit(m, samples, config, form)
-    x0 = initial_state(m).astype(r.us.dtype)
-    run = lambda us: simulate(x0, us, r.h, params, config.substeps, unroll=config.unroll)
-    worst = jnp.full_like(r.cost, jnp.max(r.terminal_error))
-    return planner.Plan(r.us, run(r.us), r.nominal_us, run(r.nominal_us), r.h, r.cost, worst,
-                        r.iterations, r.converged, r.finite)
-
-
 @functools.partial(jax.jit, static_argnames=("check",))
 def _judge_payloads(us, quintic_us, m, params, masses, check):
     """Residual sway (2, M, 2) [rad] of the quintic (0) and the plan (1) with each payload
@@ -315,8 +299,11 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
         plan = lambda: planner.Plan(*compiled.call(
             "plan", lambda m_, p_: planner.plan(m_, p_, config), (m, params), config, cache))
     else:
+        from ..planning.robust import robust_plan_on
+
+        on = jax.jit(lambda m_, s_, p_: tuple(robust_plan_on(m_, s_, p_, config, form)))
         plan = lambda: planner.Plan(*compiled.call(
-            "plan-robust", lambda m_, s_, p_: tuple(_plan_robust_on(m_, s_, p_, config, form)),
+            "plan-robust", on,
             (m, samples, params), (config, form), cache))
     p, first = _timed(plan)
     p, second = _timed(plan)

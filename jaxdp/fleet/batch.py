@@ -27,13 +27,10 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from .. import batching, validation
-from ..integrate import simulate
 from ..metrics import Check, judge
-from ..model.maneuvers import initial_state
 from ..model.params import CraneParams
-from ..planning.planner import Plan, PlannerConfig, plan
-from ..planning.robust import FORMS, ParameterSamples, validate_samples
-from ..planning.robust import _plan_robust_jit as plan_robust_traced
+from ..planning.planner import PlannerConfig, plan
+from ..planning.robust import FORMS, ParameterSamples, robust_plan_on, validate_samples
 from .scenarios import Scenarios, validate_scenarios
 
 __all__ = [
@@ -88,23 +85,10 @@ class BatchResult(NamedTuple):
         return cls(**fields, ok=np.asarray(arrays["status"]) == 0)
 
 
-def _robust_case_plan(m, p, samples, config, form) -> Plan:
-    """`plan_robust`'s plan for `samples`, as a `Plan` whose rollouts are on the case's own
-    crane `p` (the payload the plan was not told) and whose terminal error is the samples'
-    largest."""
-    r = plan_robust_traced(m, samples, config, form)
-    x0 = initial_state(m).astype(r.us.dtype)
-    run = lambda us: simulate(x0, us, r.h, p, config.substeps, unroll=config.unroll)
-    worst = jnp.full_like(r.cost, jnp.max(r.terminal_error))
-    return Plan(r.us, run(r.us), r.nominal_us, run(r.nominal_us), r.h, r.cost, worst,
-                r.iterations, r.converged, r.finite)
-
-
 def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, keep_plans: bool,
           samples: ParameterSamples | None = None, form: str = "samples"):
     p = params._replace(m=mass)
-    dp = plan(m, p, config) if samples is None else _robust_case_plan(m, p, samples, config,
-                                                                       form)
+    dp = plan(m, p, config) if samples is None else robust_plan_on(m, samples, p, config, form)
     # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
     both = jax.vmap(
         lambda xs, us: judge(xs, us, m, p, check, config.substeps, config.unroll)[0]

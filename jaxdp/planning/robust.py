@@ -42,10 +42,10 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import validation
 from ..integrate import simulate
-from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
+from ..model.maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
 from ..model.params import CraneParams
 from . import models
-from .planner import PlannerConfig, _is_concrete, _nominal_inputs, _optimize
+from .planner import Plan, PlannerConfig, _is_concrete, _nominal_inputs, _optimize
 
 __all__ = ["FORMS", "PLACEMENTS", "ParameterSamples", "RobustPlan", "parameter_range",
            "plan_robust"]
@@ -229,6 +229,19 @@ def _plan_robust_impl(m: Maneuver, samples: ParameterSamples, config: PlannerCon
     finite = jnp.all(jnp.isfinite(opt.us)) & jnp.all(jnp.isfinite(xs))
     return RobustPlan(opt.us, xs, ubar, nominal_xs, h, opt.cost, err, opt.iterations,
                       opt.converged, finite)
+
+
+def robust_plan_on(m: Maneuver, samples: ParameterSamples, params: CraneParams,
+                   config: PlannerConfig, form: str = "samples") -> Plan:
+    """`plan_robust`'s plan as a `Plan` on one crane `params` (traceable): the plan's and the
+    quintic's rollouts there (a payload the plan was not told, say), and terminal_error the
+    samples' largest (one value per pass)."""
+    r = _plan_robust_jit(m, samples, config, form)
+    x0 = initial_state(m).astype(r.us.dtype)
+    run = lambda us: simulate(x0, us, r.h, params, config.substeps, unroll=config.unroll)
+    worst = jnp.full_like(r.cost, jnp.max(r.terminal_error))
+    return Plan(r.us, run(r.us), r.nominal_us, run(r.nominal_us), r.h, r.cost, worst,
+                r.iterations, r.converged, r.finite)
 
 
 def _plan_robust_full_precision(m, samples, config, form):

@@ -88,7 +88,7 @@ from ..limits import (
 from ..metrics import Check, judge
 from ..model.maneuvers import Maneuver
 from ..model.params import CraneParams
-from ..planning.planner import Plan, PlannerConfig, plan
+from ..planning.planner import Plan, PlannerConfig, _is_concrete, plan
 from ..planning.robust import FORMS, ParameterSamples, RobustPlan, validate_samples
 from ..planning.robust import _plan_robust_jit as plan_robust_traced
 
@@ -630,10 +630,6 @@ def _validate_robust(params, form):
     validation.choice("form", form, FORMS)
     if isinstance(params, ParameterSamples) and _is_concrete(params):
         validate_samples(params)
-
-
-def _is_concrete(tree) -> bool:
-    return not any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(tree))
 
 
 def search_tf(
