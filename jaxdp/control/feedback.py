@@ -31,50 +31,23 @@ maneuvers).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Bool, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
 from ..integrate import rk4_step
-from ..metrics import HOLD_TIME
 from ..model import state
-from ..model.maneuvers import Maneuver, initial_state
+from ..model.maneuvers import Maneuver
 from ..model.params import CraneParams
 from ..planning.linearize import linearize
 from ..planning.lq.riccati import LQProblem, solve_lq
+from .loop import (ClosedLoop, Controller, LoopGrid, Sensor, grid_of, plan_inputs_on_grid,
+                   predict_forward, run_controller)
 
-__all__ = ["Sensor", "FeedbackWeights", "ClosedLoop", "tracking_gains", "run_closed_loop",
-           "loop_grid"]
-
-_DEG = math.pi / 180.0
-
-
-class Sensor(NamedTuple):
-    """How the sway is measured (static, hashable).
-
-    Attributes:
-      rate_hz: sampling rate [Hz], > 0 (60: a grapple IMU on the crane's controller bus).
-      noise_deg: standard deviation of the th5, th6 samples [deg], >= 0.
-      noise_rate_deg_s: standard deviation of the th5_dot, th6_dot samples [deg/s], >= 0.
-      latency: the controller uses the sample taken this many ticks before, >= 0.
-    """
-
-    rate_hz: float = 60.0
-    noise_deg: float = 0.1
-    noise_rate_deg_s: float = 0.1
-    latency: int = 1
-
-    def validate(self) -> Sensor:
-        """Raise `SettingError` naming the field out of its range; return self."""
-        validation.number("rate_hz", self.rate_hz, above=0, unit="Hz")
-        validation.number("noise_deg", self.noise_deg, at_least=0, unit="deg")
-        validation.number("noise_rate_deg_s", self.noise_rate_deg_s, at_least=0, unit="deg/s")
-        validation.integer("latency", self.latency, 0)
-        return self
+__all__ = ["FeedbackWeights", "tracking_gains", "open_loop", "feedback", "run_closed_loop"]
 
 
 class FeedbackWeights(NamedTuple):
@@ -140,35 +113,45 @@ def tracking_gains(
     return solve_lq(problem).K
 
 
-class ClosedLoop(NamedTuple):
-    """A closed-loop run on the fine grid (leading batch axes if vmapped).
+def open_loop(plan_us: Float[ArrayLike, "N 4"], grid: LoopGrid) -> Controller:
+    """The plan's inputs as they are (no measurement used)."""
+    plan_us = jnp.asarray(plan_us)
 
-    Attributes:
-      t: times of the grid [s], (T + 1,).
-      x: the true state, (T + 1, 12).
-      reference: the planned (nominal) state x_bar on the same grid, (T + 1, 12).
-      u: the applied inputs, (T, 4) (zero after tf).
-      correction: du = K (x_hat - x_bar) held over each step, (T, 4).
-      residual_sway: max |th5|, |th6| of the true state over [tf, tf + hold_time], (2,).
-      finite: the run stayed finite.
-    """
+    def tick(ctrl, sample, i):
+        u = grid.until_tf(i, plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i)))
+        return ctrl, u, ()
 
-    t: Float[Array, "*batch T+1"]
-    x: Float[Array, "*batch T+1 12"]
-    reference: Float[Array, "*batch T+1 12"]
-    u: Float[Array, "*batch T 4"]
-    correction: Float[Array, "*batch T 4"]
-    residual_sway: Float[Array, "*batch 2"]
-    finite: Bool[Array, "*batch"]
+    return Controller(lambda x0: (), tick)
 
 
-def loop_grid(tf: float, sensor: Sensor = Sensor(), max_dt: float = 1e-3,
-              hold_time: float = HOLD_TIME) -> tuple[int, int]:
-    """(substeps a tick, ticks) of the closed loop's grid: RK4 steps of at most `max_dt`, the
-    ticks covering [0, tf + hold_time]."""
-    tick = 1.0 / sensor.rate_hz
-    substeps = max(1, math.ceil(tick / max_dt - 1e-9))
-    return substeps, math.ceil((tf + hold_time) / tick - 1e-9)
+def feedback(plan_us: Float[ArrayLike, "N 4"], gains: Float[ArrayLike, "N 4 12"],
+             plan_params: CraneParams, grid: LoopGrid, compensate: bool = True) -> Controller:
+    """TV-LQR sway feedback along a plan (the module docstring): u = u_k + K_k (x_hat - x_bar),
+    held over each tick, with x_hat the delayed sample predicted forward to now through the
+    model under the inputs applied since (`compensate`, static) or the delayed sample itself."""
+    plan_us = jnp.asarray(plan_us)
+    K = jnp.asarray(gains, plan_us.dtype)
+    N = plan_us.shape[0]
+    h = grid.tf / N
+    dt, sub, L = grid.dt, grid.substeps, grid.latency
+
+    def init(x0):
+        # The reference x_bar at the ticks is rolled out alongside (the plan's own model), and
+        # the inputs of the last L ticks kept for the predictor.
+        return x0, jnp.zeros((L * sub, 4), plan_us.dtype)
+
+    def tick(ctrl, sample, i):
+        x_bar, applied = ctrl
+        x_hat = predict_forward(sample, applied, dt, plan_params) if compensate else sample
+        k = jnp.clip(jnp.floor(grid.tick_time(i) / h).astype(jnp.int32), 0, N - 1)
+        u_ff = plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i))
+        u = grid.until_tf(i, u_ff + (K[k] @ (x_hat - x_bar))[None])
+        x_bar = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, plan_params), None), x_bar,
+                             u_ff)[0]
+        applied = jnp.concatenate([applied, u], axis=0)[u.shape[0]:]
+        return (x_bar, applied), u, ()
+
+    return Controller(init, tick)
 
 
 def run_closed_loop(
@@ -199,70 +182,11 @@ def run_closed_loop(
       compensate: predict the delayed sample forward to now (static).
 
     Returns:
-      `ClosedLoop`.
+      `ClosedLoop` (`jaxdp.control.run_controller` with `open_loop` or `feedback`).
     """
     us = jnp.asarray(us)
-    dtype = us.dtype
-    N = us.shape[0]
-    tf = jnp.asarray(maneuver.tf, dtype)
-    h = tf / N
-    dt = jnp.asarray(1.0 / sensor.rate_hz / substeps, dtype)
-    T = ticks * substeps
-    L = sensor.latency
-    x0 = initial_state(maneuver).astype(dtype)
-    t = jnp.arange(T + 1, dtype=dtype) * dt
-    k_of = jnp.clip(jnp.floor(t[:-1] / h).astype(jnp.int32), 0, N - 1)
-    moving = t[:-1] < tf
-    u_ff = jnp.where(moving[:, None], us[k_of], 0.0)
-
-    def nominal(x, u):
-        return rk4_step(x, u, dt, plan_params)
-
-    def ref_body(x, u):
-        x = nominal(x, u)
-        return x, x
-
-    _, ref = jax.lax.scan(ref_body, x0, u_ff)
-    reference = jnp.concatenate([x0[None], ref], axis=0)
-
-    sigma = jnp.zeros(12, dtype).at[state.SWAY_ANGLES].set(sensor.noise_deg * _DEG)
-    sigma = sigma.at[state.SWAY_RATES].set(sensor.noise_rate_deg_s * _DEG)
-    noise = jax.random.normal(key, (ticks, 12), dtype) * sigma[None]
-    K = None if gains is None else jnp.asarray(gains, dtype)
-
-    def sense(x, j):
-        return x + noise[j]
-
-    def tick_update(carry, i):
-        x, du, samples, u_hist = carry
-        j = i // substeps
-        samples = jnp.concatenate([samples[1:], sense(x, j)[None]], axis=0)
-        if K is None:
-            return du, samples
-        delayed = samples[0]
-        if compensate and L > 0:  # the delayed sample through the inputs applied since
-            delayed, _ = jax.lax.scan(lambda z, u: (nominal(z, u), None), delayed, u_hist)
-        k = jnp.clip(jnp.floor(t[i] / h).astype(jnp.int32), 0, N - 1)
-        du = K[k] @ (delayed - reference[i])
-        return du, samples
-
-    def body(carry, i):
-        x, du, samples, u_hist = carry
-        du, samples = jax.lax.cond(i % substeps == 0, tick_update,
-                                   lambda c, i_: (c[1], c[2]), carry, i)
-        du = jnp.where(moving[i], du, 0.0)
-        u = u_ff[i] + du
-        x_next = rk4_step(x, u, dt, true_params)
-        if L > 0:
-            u_hist = jnp.concatenate([u_hist[1:], u[None]], axis=0)
-        return (x_next, du, samples, u_hist), (x_next, u, du)
-
-    first = jnp.broadcast_to(sense(x0, 0), (L + 1, 12))
-    init = (x0, jnp.zeros(4, dtype), first, jnp.zeros((L * substeps, 4), dtype))
-    _, (xs, u, du) = jax.lax.scan(body, init, jnp.arange(T))
-    x = jnp.concatenate([x0[None], xs], axis=0)
-    after = (t >= tf)[:, None]
-    sway = jnp.abs(state.sway_angles(x))
-    residual = jnp.max(jnp.where(after, sway, 0.0), axis=0)
-    finite = jnp.all(jnp.isfinite(x))
-    return ClosedLoop(t, x, reference, u, du, residual, finite)
+    grid = grid_of(maneuver, sensor, substeps, us.dtype)
+    controller = (open_loop(us, grid) if gains is None
+                  else feedback(us, gains, plan_params, grid, compensate))
+    return run_controller(maneuver, controller, us, plan_params, true_params, key, sensor,
+                          substeps=substeps, ticks=ticks)

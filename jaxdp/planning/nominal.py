@@ -49,12 +49,16 @@ def quintic(
 
 
 def quintic_inputs(
-    q0: Float[ArrayLike, " J"], qf: Float[ArrayLike, " J"], tf: Real[ArrayLike, ""], steps: int
+    q0: Float[ArrayLike, " J"], qf: Float[ArrayLike, " J"], tf: Real[ArrayLike, ""], steps: int,
+    start: Real[ArrayLike, ""] = 0.0,
 ) -> Float[Array, "{steps} J"]:
-    """Zero-order-hold joint accelerations of the quintic on an N-step grid, shape (N, 4)."""
-    t = jnp.linspace(0.0, 1.0, steps + 1) * tf
+    """Zero-order-hold joint accelerations of the quintic on an N-step grid over [start, tf]
+    (the whole maneuver by default; a later `start` gives the rest of it, as replanning
+    uses), shape (N, 4)."""
+    h = (tf - start) / steps
+    t = start + jnp.linspace(0.0, 1.0, steps + 1) * (tf - start)
     _, qd, _ = quintic(q0, qf, tf, t)
-    return (qd[1:] - qd[:-1]) / (tf / steps)
+    return (qd[1:] - qd[:-1]) / h
 
 
 def quintic_peaks(

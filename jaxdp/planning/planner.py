@@ -253,19 +253,24 @@ class _Optimum(NamedTuple):
     converged: Array
 
 
-def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig) -> _Optimum:
+def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig,
+              guess=None) -> _Optimum:
     """LNT, LCSI or the iterated method (the module docstring) on `model`, the quintic's
-    inputs `ubar` as reference and first guess."""
+    inputs `ubar` as reference, and `guess` (default `ubar`) as first guess: LNT linearizes
+    about it, LCSI and the iterated method start from it (a warm start)."""
     x0, x_goal, scale = model.x0, model.goal, model.scale
     sim = model.simulate
     cost_of = lambda xs, us, ref: problem_cost(xs, us, ref, x_goal, h, config, scale)
     zero = jnp.zeros_like(x0)
     xbar = sim(ubar)
+    u_start = ubar if guess is None else guess
+    x_start = xbar if guess is None else sim(guess)
 
     if config.method == "lnt":
         # Deviations about the nominal (eqs. 33-37) from x_1* = 0 (eq. 36).
-        dus = _lq_pass(model, xbar, ubar, ubar - ubar, xbar[-1] - x_goal, zero, h, config).v
-        us = ubar + dus
+        dus = _lq_pass(model, x_start, u_start, u_start - ubar, x_start[-1] - x_goal, zero, h,
+                       config).v
+        us = u_start + dus
         xs = sim(us)
         cost = cost_of(xs, us, ubar)[None]
         finals = xs[-1][None]
@@ -281,7 +286,7 @@ def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig) -> _O
             xs = sim(us)
             return (xs, us), (cost_of(xs, us, jnp.zeros_like(us)), xs[-1])
 
-        (xs, us), (cost, finals) = jax.lax.scan(lcsi_pass, (xbar, ubar), None,
+        (xs, us), (cost, finals) = jax.lax.scan(lcsi_pass, (x_start, u_start), None,
                                                 length=config.passes)
         iterations, converged = jnp.array(config.passes), jnp.array(True)
 
@@ -322,8 +327,8 @@ def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig) -> _O
             carry = jax.lax.cond(carry[3], lambda c: c, gauss_newton_step, carry)
             return carry, (carry[2], carry[0][-1])
 
-        J0 = cost_of(xbar, ubar, ubar)
-        init = (xbar, ubar, J0, jnp.array(False), jnp.array(0))
+        J0 = cost_of(x_start, u_start, ubar)
+        init = (x_start, u_start, J0, jnp.array(False), jnp.array(0))
         (xs, us, _, converged, iterations), (cost, finals) = jax.lax.scan(
             iteration, init, None, length=config.passes
         )

@@ -1,0 +1,210 @@
+"""Receding-horizon replanning: the rest of the maneuver planned again at every sensor tick.
+
+At tick i (time t_i < tf) the replanner takes the delayed sample, carries it to now through
+the model under the inputs applied since (the latency predictor of `jaxdp.control.feedback`),
+and solves the planner's own problem (eq. 27) for what is left of the maneuver:
+
+    minimise  sum_j (w / 2) |u_j - r_j|^2 + (p / 2) |x_M - x_f|^2,   x_0 = x_hat(t_i),
+
+on M steps of (tf - t_i) / M (a shrinking horizon: the grid contracts with the time left, the
+problem keeps its shape, so one compiled tick serves the whole maneuver), r the quintic's held
+inputs on that grid (`jaxdp.planning.nominal.quintic_inputs` from t_i), by the configured
+planner method, warm-started from the previous tick's solution resampled onto the new grid.
+With an exact model and sensor the first tick's solution is the plan itself, and by the
+principle of optimality later ticks keep it (up to the grid's change; tested).
+
+The model the replanner solves on carries the payload estimate (`jaxdp.control.estimate`),
+updated from the measured sway before each solve (certainty equivalence), or the plan's payload
+if estimation is off. With less than `min_horizon` left the last solution runs out as it is:
+corrections in the last instants would need accelerations without bound (the terminal penalty
+of eq. 27 over a vanishing horizon). After tf the crane holds still.
+
+`replan_tick` is one whole tick as one jitted call (the figure of merit for a real-time
+controller: experiments/replan_tick_latency.py measures it); `replanning` builds the
+`Controller` that `jaxdp.control.run_controller` runs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from .. import validation
+from ..integrate import rk4_step
+from ..model import state
+from ..model.maneuvers import Maneuver, goal_state
+from ..model.params import CraneParams
+from ..planning import models
+from ..planning.nominal import quintic_inputs
+from ..planning.planner import PlannerConfig, _optimize
+from .estimate import EstimatorConfig, payload_estimator
+from .loop import Controller, LoopGrid, Sensor, predict_forward
+
+__all__ = ["ReplanConfig", "Replan", "replan_tick", "resample_inputs", "replanning"]
+
+
+class ReplanConfig(NamedTuple):
+    """Settings of the replanner (static, hashable).
+
+    Attributes:
+      planner: the solver of each tick (`PlannerConfig`; `steps` is M, the horizon's steps).
+        The default, LNT about the warm start (one Gauss-Newton step from the previous
+        solution, the Gramian solver) on M = 100 steps, is the fastest that measured as good
+        as the iterated method (experiments/replan_tick_latency.py); the iterated method
+        takes `passes` steps with a line search.
+      min_horizon: no replanning with less than this left [s] (> 0): the last solution runs
+        out.
+      estimate: estimate the payload from the measured sway and replan with the estimate
+        (False: replan on the plan's own crane).
+      estimator: the estimator's settings (its payload range).
+      observer_gain: alpha in (0, 1]: the state the replanner starts from is an observer's,
+        the model's prediction moved by alpha times the sway's innovation at each sample
+        (1: the delayed sample itself, predicted forward; smaller filters the sensor noise,
+        which a plan from a noisy state otherwise carries into the residual).
+    """
+
+    planner: PlannerConfig = PlannerConfig(steps=100, method="lnt")
+    min_horizon: float = 0.25
+    estimate: bool = True
+    estimator: EstimatorConfig = EstimatorConfig()
+    observer_gain: float = 0.05
+
+    def validate(self) -> ReplanConfig:
+        """Raise `SettingError` naming the field out of its range; return self with the
+        planner's defaults filled in."""
+        validation.number("min_horizon", self.min_horizon, above=0, unit="s")
+        validation.number("observer_gain", self.observer_gain, above=0, at_most=1)
+        return self._replace(planner=PlannerConfig(*self.planner).validate(),
+                             estimator=EstimatorConfig(*self.estimator).validate())
+
+
+class Replan(NamedTuple):
+    """One tick's solution: held inputs over the rest of the maneuver.
+
+    Attributes:
+      us: inputs (M, 4), held over steps of `h` from `start`.
+      start: the tick's time t_i [s]; h: the step (tf - t_i) / M [s].
+      cost: eq. 27 of the solution on the replanner's model.
+      iterations: planner passes taken; converged: the planner's verdict.
+    """
+
+    us: Float[Array, "M 4"]
+    start: Float[Array, ""]
+    h: Float[Array, ""]
+    cost: Float[Array, ""]
+    iterations: Int[Array, ""]
+    converged: Bool[Array, ""]
+
+
+def resample_inputs(us: Float[Array, "M 4"], start, h, t: Float[Array, " T"]) -> Float[Array, "T 4"]:
+    """Held inputs `us` (steps of `h` from `start`) read at times t (the first or last step's
+    outside)."""
+    k = jnp.clip(jnp.floor((t - start) / h).astype(jnp.int32), 0, us.shape[0] - 1)
+    return us[k]
+
+
+def replan_tick(
+    maneuver: Maneuver,
+    x: Float[ArrayLike, " 12"],
+    t: Float[ArrayLike, ""],
+    guess: Float[ArrayLike, "M 4"] | None,
+    params: CraneParams,
+    config: PlannerConfig,
+) -> Replan:
+    """The rest of the maneuver from state `x` at time `t` < tf (the module docstring).
+
+    Args:
+      maneuver: the maneuver (goal, tf).
+      x: the state now (the predicted measurement).
+      t: now [s].
+      guess: the warm start on the tick's grid (M, 4) (`resample_inputs` of the previous
+        solution), or None for a cold start from the quintic's inputs.
+      params: the crane to plan on (with the payload estimate).
+      config: the planner (validated; `steps` is M).
+
+    Returns:
+      `Replan`.
+    """
+    x = jnp.asarray(x)
+    dtype = x.dtype
+    t = jnp.asarray(t, dtype)
+    tf = jnp.asarray(maneuver.tf, dtype)
+    M = config.steps
+    h = (tf - t) / M
+    ubar = quintic_inputs(maneuver.q0, maneuver.qf, tf, M, start=t).astype(dtype)
+    x_goal = goal_state(maneuver).astype(dtype)
+    model = models.single(x, x_goal, h, params, config.discretization, config.substeps,
+                          config.unroll)
+    with jax.default_matmul_precision("highest"):
+        opt = _optimize(model, ubar, h, config, guess)
+    return Replan(opt.us, t, h, opt.cost[-1], jnp.asarray(opt.iterations, jnp.int32),
+                  jnp.asarray(opt.converged))
+
+
+def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params: CraneParams,
+               grid: LoopGrid, sensor: Sensor = Sensor(),
+               config: ReplanConfig = ReplanConfig()) -> Controller:
+    """Receding-horizon replanning from the plan `plan_us` (made for `plan_params`): a
+    `Controller` for `jaxdp.control.run_controller` whose per-tick `info` holds the payload
+    estimate ``mass`` [kg], whether the tick replanned (``replanned``) and the planner's
+    ``iterations``."""
+    config = config.validate()
+    plan_us = jnp.asarray(plan_us)
+    dtype = plan_us.dtype
+    M = config.planner.steps
+    N = plan_us.shape[0]
+    tf = grid.tf
+    dt, sub = grid.dt, grid.substeps
+    estimator = payload_estimator(plan_params, grid, sensor, config.estimator)
+
+    def init(x0):
+        h0 = tf / M
+        mids = (jnp.arange(M, dtype=dtype) + 0.5) * h0
+        us = resample_inputs(plan_us, jnp.zeros((), dtype), tf / N, mids)
+        current = Replan(us, jnp.zeros((), dtype), h0, jnp.zeros((), dtype),
+                         jnp.zeros((), jnp.int32), jnp.array(True))
+        observer = (x0, jnp.broadcast_to(x0, (grid.latency + 1, 12)))
+        return current, jnp.zeros((grid.latency * sub, 4), dtype), estimator.init(x0), observer
+
+    def tick(ctrl, sample, i):
+        current, applied, est, (x_obs, past) = ctrl
+        t = grid.tick_time(i)
+        if config.estimate:
+            est = estimator.observe(est, sample, i)
+            params = plan_params._replace(m=est.mass.astype(dtype))
+        else:
+            params = plan_params
+        # The observer: its state now, moved by alpha times the sway's innovation at the
+        # delayed sample's time; the joints are the (exact) sample's, predicted forward.
+        forward = predict_forward(sample, applied, dt, params)
+        # The correction shifts the estimates still waiting for their samples too (to first
+        # order over the latency), so that no sample's innovation is counted twice.
+        innovation = (sample - past[0]).at[state.JOINTS].set(0.0).at[state.JOINT_RATES].set(0.0)
+        correction = config.observer_gain * innovation
+        past = past + correction[None]
+        x_hat = (x_obs + correction).at[state.JOINTS].set(
+            forward[state.JOINTS]).at[state.JOINT_RATES].set(forward[state.JOINT_RATES])
+
+        def solve(current):
+            h = (tf - t) / M
+            mids = t + (jnp.arange(M, dtype=dtype) + 0.5) * h
+            guess = resample_inputs(current.us, current.start, current.h, mids)
+            return replan_tick(maneuver, x_hat, t, guess, params, config.planner)
+
+        replan = (tf - t) >= config.min_horizon
+        current = jax.lax.cond(replan, solve, lambda c: c, current)
+        u = grid.until_tf(i, resample_inputs(current.us, current.start, current.h,
+                                             grid.step_times(i) + 0.5 * dt))
+        applied = jnp.concatenate([applied, u], axis=0)[u.shape[0]:]
+        if config.estimate:
+            est = estimator.advance(est, u)
+        x_obs = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, params), None), x_hat, u)[0]
+        past = jnp.concatenate([past[1:], x_obs[None]], axis=0)
+        info = {"mass": est.mass if config.estimate else jnp.asarray(plan_params.m, dtype),
+                "replanned": replan, "iterations": jnp.where(replan, current.iterations, 0)}
+        return (current, applied, est, (x_obs, past)), u, info
+
+    return Controller(init, tick)

@@ -1,0 +1,152 @@
+"""Receding-horizon replanning and payload estimation (`jaxdp.control`): the first tick is the
+planner, a warm-started tick equals a cold one, an exact loop keeps the plan, the estimate
+converges on a noiseless run, the loop recovers a payload the plan was not told, vmap."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdp
+from jaxdp.control import (EstimatorConfig, ReplanConfig, Sensor, estimate_payload, grid_of,
+                           loop_grid, open_loop, replan_tick, replanning, run_controller)
+from jaxdp.control.replan import resample_inputs
+from jaxdp.model.maneuvers import initial_state
+
+P = jaxdp.CraneParams()
+B = jaxdp.maneuver("B")
+N = 100
+SENSOR = Sensor()
+QUIET = Sensor(noise_deg=0.0, noise_rate_deg_s=0.0)
+SUB, TICKS = loop_grid(3.5, SENSOR)
+TICK_SOLVER = jaxdp.PlannerConfig(steps=50, method="lnt")
+
+
+@pytest.fixture(scope="module")
+def planned():
+    return jaxdp.plan(B, P, jaxdp.PlannerConfig(steps=N))
+
+
+def _loop(plan_us, true_mass, sensor=SENSOR, config=ReplanConfig(planner=TICK_SOLVER), key=0):
+    grid = grid_of(B, sensor, SUB, jnp.float64)
+    controller = replanning(plan_us, B, P, grid, sensor, config)
+    return run_controller(B, controller, plan_us, P, P._replace(m=true_mass), jax.random.key(key),
+                          sensor, substeps=SUB, ticks=TICKS)
+
+
+def test_a_cold_tick_at_the_start_is_the_planner(planned):
+    # from x_0 at t = 0 on the plan's crane, the tick's problem is the plan's (eq. 27)
+    config = jaxdp.PlannerConfig(steps=N).validate()
+    tick = replan_tick(B, initial_state(B), 0.0, None, P, config)
+    np.testing.assert_allclose(tick.us, planned.us, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(tick.h, planned.h, rtol=1e-15)
+
+
+def test_a_warm_started_tick_equals_a_cold_one(planned):
+    # Mid-maneuver on the 1500 kg crane under the 495 kg plan: the last tick's solution,
+    # executed for one tick and the sway nudged (what a sensor sees), warm-starts this tick.
+    # The iterated method from it and from the quintic reach the same optimum, and one pass
+    # from it lands far nearer that optimum than one pass from the quintic.
+    heavy = P._replace(m=1500.0)
+    config = jaxdp.PlannerConfig(steps=60, method="iterated", passes=12, tol=1e-12).validate()
+    k = int(1.4 / float(planned.h))
+    t_prev = k * planned.h
+    x_prev = jaxdp.simulate(initial_state(B), planned.us[:k], planned.h, heavy)[-1]
+    prev = replan_tick(B, x_prev, t_prev, None, heavy, config)
+    tick = 1.0 / 60
+    t = t_prev + tick
+    x = jaxdp.simulate(x_prev, resample_inputs(prev.us, prev.start, prev.h,
+                                              t_prev + (jnp.arange(10) + 0.5) * tick / 10),
+                       tick / 10, heavy)[-1]
+    x = x.at[8].add(jnp.deg2rad(0.05)).at[11].add(jnp.deg2rad(0.1))
+    h = (3.5 - t) / 60
+    guess = resample_inputs(prev.us, prev.start, prev.h, t + (jnp.arange(60) + 0.5) * h)
+    cold = replan_tick(B, x, t, None, heavy, config)
+    warm = replan_tick(B, x, t, guess, heavy, config)
+    scale = float(jnp.max(jnp.abs(cold.us)))
+    np.testing.assert_allclose(warm.us, cold.us, atol=1e-6 * scale)
+    np.testing.assert_allclose(warm.cost, cold.cost, rtol=1e-8)
+    assert bool(cold.converged) and bool(warm.converged)
+    one = config._replace(passes=1)
+    gap = lambda g: float(replan_tick(B, x, t, g, heavy, one).cost - cold.cost)
+    assert 0 <= gap(guess) < 1e-3 * gap(None), (gap(guess), gap(None))
+    # and the tick really replans: the 495 kg plan's rest is not the optimum at 1500 kg
+    rest = resample_inputs(planned.us, 0.0, planned.h, t + (jnp.arange(60) + 0.5) * h)
+    assert float(jnp.max(jnp.abs(rest - cold.us))) > 1e-2 * scale
+
+
+def test_an_exact_loop_keeps_the_plan(planned):
+    # Exact model, exact sensor, no estimation: every tick replans the rest of the plan's own
+    # problem from the plan's own state (the principle of optimality), so the loop leaves what
+    # the plan leaves, far below the quintic.
+    exact = ReplanConfig(planner=jaxdp.PlannerConfig(steps=N, passes=4), estimate=False,
+                         observer_gain=1.0)
+    run = _loop(planned.us, 495.0, QUIET, exact)
+    q_us, _ = jaxdp.plan_quintic(B, P, N)
+    quintic = run_controller(B, open_loop(q_us, grid_of(B, QUIET, SUB)), q_us, P, P,
+                             jax.random.key(0), QUIET, substeps=SUB, ticks=TICKS)
+    assert bool(run.finite)
+    assert bool(jnp.all(run.info["replanned"][: int((3.5 - 0.25) * 60)]))
+    assert float(jnp.max(run.residual_sway)) < 2e-3 * float(jnp.max(quintic.residual_sway))
+    # what it applies is the plan, up to the held inputs' change of grid
+    moving = run.t[:-1] < 3.5
+    rms = lambda a: float(jnp.sqrt(jnp.mean(a[moving] ** 2)))
+    assert rms(run.correction) < 0.05 * rms(run.u), (rms(run.correction), rms(run.u))
+
+
+def test_the_payload_estimate_converges_on_a_noiseless_run():
+    # The quintic executed open loop on a 1200 kg crane, its sway sampled exactly one tick
+    # late: the estimator (told 495 kg for everything else) finds 1200 kg.
+    q_us, _ = jaxdp.plan_quintic(B, P, N)
+    grid = grid_of(B, QUIET, SUB, jnp.float64)
+    run = run_controller(B, open_loop(q_us, grid), q_us, P, P._replace(m=1200.0),
+                         jax.random.key(0), QUIET, substeps=SUB, ticks=TICKS)
+    ticks_x = run.x[:-1:SUB]  # the true state at each tick
+    delayed = jnp.concatenate([ticks_x[:1], ticks_x[:-1]], axis=0)  # latency 1
+    masses = estimate_payload(run.x[0], delayed, run.u.reshape(TICKS, SUB, 4), P, grid, QUIET)
+    assert abs(float(masses[0]) - 875.0) < 1e-9  # the prior: the range's middle
+    np.testing.assert_allclose(float(masses[60]), 1200.0, rtol=2e-2)  # after one second
+    np.testing.assert_allclose(float(masses[-1]), 1200.0, rtol=1e-4)
+
+
+def test_replanning_recovers_a_payload_the_plan_was_not_told(planned):
+    q_us, _ = jaxdp.plan_quintic(B, P, N)
+    heavy = P._replace(m=1500.0)
+    grid = grid_of(B, SENSOR, SUB)
+    quintic = run_controller(B, open_loop(q_us, grid), q_us, P, heavy, jax.random.key(0),
+                             SENSOR, substeps=SUB, ticks=TICKS).residual_sway.max()
+    plan_only = run_controller(B, open_loop(planned.us, grid), planned.us, P, heavy,
+                               jax.random.key(0), SENSOR, substeps=SUB, ticks=TICKS
+                               ).residual_sway.max()
+    run = _loop(planned.us, 1500.0)  # 0.1 deg noise, one tick late
+    blind = _loop(planned.us, 1500.0, config=ReplanConfig(planner=TICK_SOLVER, estimate=False))
+    closed = run.residual_sway.max()
+    assert plan_only > 0.1 * quintic
+    assert closed < 0.01 * quintic and closed < 0.05 * plan_only, (closed, plan_only, quintic)
+    assert closed < blind.residual_sway.max()  # the estimate is what makes it
+    np.testing.assert_allclose(float(run.info["mass"][-1]), 1500.0, rtol=0.02)
+    assert not bool(jnp.any(run.info["replanned"][-30:]))  # min_horizon: the last plan ran out
+
+
+def test_vmap_over_payload_equals_a_loop(planned):
+    cfg = ReplanConfig(planner=jaxdp.PlannerConfig(steps=20, passes=1))
+    one = jax.jit(lambda w: _loop(planned.us, w, config=cfg).residual_sway)
+    masses = jnp.array([300.0, 1200.0])
+    batch = jax.vmap(one)(masses)
+    for i in range(2):
+        np.testing.assert_allclose(batch[i], one(masses[i]), rtol=1e-8)
+
+
+@pytest.mark.parametrize("settings, name", [
+    (ReplanConfig(min_horizon=0.0), "min_horizon"),
+    (ReplanConfig(observer_gain=0.0), "observer_gain"),
+    (ReplanConfig(observer_gain=1.5), "observer_gain"),
+    (ReplanConfig(planner=jaxdp.PlannerConfig(steps=1)), "steps"),
+    (EstimatorConfig(low=0.0), "low"), (EstimatorConfig(high=200.0), "high"),
+    (EstimatorConfig(candidates=1), "candidates"),
+    (EstimatorConfig(noise_floor_deg=0.0), "noise_floor_deg"),
+])
+def test_bad_settings_name_the_field(settings, name):
+    with pytest.raises(jaxdp.SettingError) as e:
+        settings.validate()
+    assert e.value.name == name
