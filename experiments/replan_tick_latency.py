@@ -118,8 +118,8 @@ def main():
     md += ["| " + " | ".join(r) + " |" for r in table]
     md.append("")
     mach = C.machine()
-    md.append(f"Machine: {mach.get('cpu', mach)}. Payload 1500 kg (plan for 495 kg), 0.1 deg noise, "
-              f"one sample of latency, {args.repeats} maneuvers per row.")
+    md.append(f"Machine: {mach.get('cpu', mach)}. Payload 1500 kg (plan for 495 kg), "
+              f"0.1 deg noise, one sample of latency, {args.repeats} maneuvers per row.")
     C.write_json("replan_tick_latency.json", {"machine": C.machine(), "rows": rows})
     (C.RESULTS / "replan_tick_latency.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))

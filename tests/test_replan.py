@@ -8,8 +8,18 @@ import numpy as np
 import pytest
 
 import jaxdp
-from jaxdp.control import (EstimatorConfig, ReplanConfig, Sensor, estimate_payload, grid_of,
-                           loop_grid, open_loop, replan_tick, replanning, run_controller)
+from jaxdp.control import (
+    EstimatorConfig,
+    ReplanConfig,
+    Sensor,
+    estimate_payload,
+    grid_of,
+    loop_grid,
+    open_loop,
+    replan_tick,
+    replanning,
+    run_controller,
+)
 from jaxdp.control.replan import resample_inputs
 from jaxdp.model.maneuvers import initial_state
 

@@ -25,7 +25,7 @@ from .loop import Sensor as Sensor
 from .loop import grid_of as grid_of
 from .loop import loop_grid as loop_grid
 from .loop import run_controller as run_controller
-from .replan import ReplanConfig as ReplanConfig
 from .replan import Replan as Replan
+from .replan import ReplanConfig as ReplanConfig
 from .replan import replan_tick as replan_tick
 from .replan import replanning as replanning

@@ -44,8 +44,16 @@ from ..model.maneuvers import Maneuver
 from ..model.params import CraneParams
 from ..planning.linearize import linearize
 from ..planning.lq.riccati import LQProblem, solve_lq
-from .loop import (ClosedLoop, Controller, LoopGrid, Sensor, grid_of, plan_inputs_on_grid,
-                   predict_forward, run_controller)
+from .loop import (
+    ClosedLoop,
+    Controller,
+    LoopGrid,
+    Sensor,
+    grid_of,
+    plan_inputs_on_grid,
+    predict_forward,
+    run_controller,
+)
 
 __all__ = ["FeedbackWeights", "tracking_gains", "open_loop", "feedback", "run_closed_loop"]
 

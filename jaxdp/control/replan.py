@@ -99,7 +99,8 @@ class Replan(NamedTuple):
     converged: Bool[Array, ""]
 
 
-def resample_inputs(us: Float[Array, "M 4"], start, h, t: Float[Array, " T"]) -> Float[Array, "T 4"]:
+def resample_inputs(us: Float[Array, "M 4"], start, h,
+                    t: Float[Array, " T"]) -> Float[Array, "T 4"]:
     """Held inputs `us` (steps of `h` from `start`) read at times t (the first or last step's
     outside)."""
     k = jnp.clip(jnp.floor((t - start) / h).astype(jnp.int32), 0, us.shape[0] - 1)
