@@ -1,4 +1,4 @@
-"""Sway feedback on sensed sway: how much of the payload mismatch does the loop recover?
+"""Feedback and replanning on sensed sway: how much of the payload mismatch does the loop recover?
 
 For maneuvers A, B and C (tf = 3.5 s, iterated DP plan for 495 kg, N = 350), executed on
 jaxdp's nonlinear model with payloads of 250-1500 kg (`jaxdp.control.run_closed_loop`: RK4
@@ -9,13 +9,16 @@ noise and one sample of latency, joints exact):
 * terminal-only TV-LQR: the gains of the planner's own cost (no state cost along the way,
   terminal weight 1e6), with the latency predictor;
 * TV-LQR with the default state cost (`FeedbackWeights()`), without and with the latency
-  predictor.
+  predictor;
+* receding-horizon replanning at every tick (`jaxdp.control.replanning`, default settings:
+  LNT about the warm start on M = 100 steps, an observer, 0.25 s minimum horizon) on the
+  plan's payload, and with the payload estimated from the measured sway (the default).
 
 Each residual sway (max |th5|, |th6| over [tf, tf + 6 s]) is divided by the quintic's with
 the same payload, executed open loop in the same simulation; the worst over `--seeds` noise
 draws is reported, and the peak joint acceleration over its limit.
 
-Writes results/feedback_vs_payload.json and .md; about 5 minutes on the 2-core CPU.
+Writes results/feedback_vs_payload.json and .md; about 15 minutes on the 2-core CPU.
 
     python experiments/feedback_vs_payload.py [--steps 350] [--seeds 4]
 """
@@ -26,7 +29,17 @@ import argparse
 
 import _common as C
 
-from jaxdp.control import FeedbackWeights, Sensor, loop_grid, run_closed_loop, tracking_gains
+from jaxdp.control import (
+    FeedbackWeights,
+    ReplanConfig,
+    Sensor,
+    grid_of,
+    loop_grid,
+    replanning,
+    run_closed_loop,
+    run_controller,
+    tracking_gains,
+)
 from jaxdp.limits import limits_array
 
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
@@ -54,17 +67,26 @@ def main():
                                     terminal=1e6)
     controllers = [("open loop", None, True), ("TV-LQR, terminal cost only", terminal_only, True),
                    ("TV-LQR, state cost, no latency predictor", FeedbackWeights(), False),
-                   ("TV-LQR, state cost", FeedbackWeights(), True)]
+                   ("TV-LQR, state cost", FeedbackWeights(), True),
+                   ("replanning, plan's payload", ReplanConfig(estimate=False), True),
+                   ("replanning with payload estimate", ReplanConfig(), True)]
 
     rows, table = [], []
     for name in "ABC":
         m = jaxdp.maneuver(name)
 
-        def execute(us, gains, compensate):
+        def execute(us, gains, compensate, replan=None):
             """Residual sway (payloads, seeds, 2) and peak |u| (payloads, seeds, 4)."""
             def one(w, key):
-                r = run_closed_loop(m, us, gains, params, params._replace(m=w), key, sensor,
-                                    substeps=substeps, ticks=ticks, compensate=compensate)
+                if replan is None:
+                    r = run_closed_loop(m, us, gains, params, params._replace(m=w), key,
+                                        sensor, substeps=substeps, ticks=ticks,
+                                        compensate=compensate)
+                else:
+                    grid = grid_of(m, sensor, substeps, us.dtype)
+                    r = run_controller(m, replanning(us, m, params, grid, sensor, replan), us,
+                                       params, params._replace(m=w), key, sensor,
+                                       substeps=substeps, ticks=ticks)
                 return r.residual_sway, jnp.max(jnp.abs(r.u), axis=0)
             f = jax.jit(jax.vmap(jax.vmap(one, (None, 0)), (0, None)))
             sway, peak = f(masses, keys)
@@ -75,9 +97,12 @@ def main():
         base = base.max(axis=-1)  # (payloads, seeds)
         dp = jaxdp.plan(m, params, jaxdp.PlannerConfig(steps=N))
         for label, weights, compensate in controllers:
-            gains = None if weights is None else tracking_gains(dp.xs, dp.us, dp.h, params,
-                                                                weights)
-            sway, peak = execute(dp.us, gains, compensate)
+            if isinstance(weights, ReplanConfig):
+                sway, peak = execute(dp.us, None, True, weights)
+            else:
+                gains = None if weights is None else tracking_gains(dp.xs, dp.us, dp.h, params,
+                                                                    weights)
+                sway, peak = execute(dp.us, gains, compensate)
             ratio = (sway.max(axis=-1) / base).max(axis=1)  # worst over seeds
             accel = float((peak / amax).max())
             rows.append(dict(maneuver=name, controller=label, payload_kg=list(PAYLOADS),

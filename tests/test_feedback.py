@@ -71,7 +71,7 @@ def test_open_loop_run_reproduces_the_equations(planned):
     expected = jaxdp.resimulate(q_us, B, P, check)[0].residual_sway
     np.testing.assert_allclose(run.residual_sway, expected, rtol=5e-3)
     assert bool(run.finite)
-    np.testing.assert_array_equal(run.correction, 0.0)
+    np.testing.assert_allclose(run.correction, 0.0, atol=1e-12)  # zero up to round-off
 
 
 def test_exact_model_and_sensor_leave_nothing_to_correct(planned):

@@ -106,17 +106,21 @@ def test_an_exact_loop_keeps_the_plan(planned):
 
 def test_the_payload_estimate_converges_on_a_noiseless_run():
     # The quintic executed open loop on a 1200 kg crane, its sway sampled exactly one tick
-    # late: the estimator (told 495 kg for everything else) finds 1200 kg.
-    q_us, _ = jaxdp.plan_quintic(B, P, N)
-    grid = grid_of(B, QUIET, SUB, jnp.float64)
-    run = run_controller(B, open_loop(q_us, grid), q_us, P, P._replace(m=1200.0),
-                         jax.random.key(0), QUIET, substeps=SUB, ticks=TICKS)
-    ticks_x = run.x[:-1:SUB]  # the true state at each tick
-    delayed = jnp.concatenate([ticks_x[:1], ticks_x[:-1]], axis=0)  # latency 1
-    masses = estimate_payload(run.x[0], delayed, run.u.reshape(TICKS, SUB, 4), P, grid, QUIET)
-    assert abs(float(masses[0]) - 875.0) < 1e-9  # the prior: the range's middle
-    np.testing.assert_allclose(float(masses[60]), 1200.0, rtol=2e-2)  # after one second
-    np.testing.assert_allclose(float(masses[-1]), 1200.0, rtol=1e-4)
+    # late: the estimator (told 495 kg for everything else) finds 1200 kg, up to the
+    # third-order error of its expansion about the nearest candidate (1154 kg). On 210 steps,
+    # one per tick, the joints' acceleration is constant between samples, as the estimator
+    # assumes; on other grids it is smeared over a tick.
+    for steps, rtol in ((210, 5e-5), (N, 1e-3)):
+        q_us, _ = jaxdp.plan_quintic(B, P, steps)
+        grid = grid_of(B, QUIET, SUB, jnp.float64)
+        run = run_controller(B, open_loop(q_us, grid), q_us, P, P._replace(m=1200.0),
+                             jax.random.key(0), QUIET, substeps=SUB, ticks=TICKS)
+        ticks_x = run.x[:-1:SUB]  # the true state at each tick
+        delayed = jnp.concatenate([ticks_x[:1], ticks_x[:-1]], axis=0)  # latency 1
+        masses = estimate_payload(run.x[0], delayed, P, grid, QUIET)
+        assert abs(float(masses[0]) - 875.0) < 1e-9  # the prior: the range's middle
+        np.testing.assert_allclose(float(masses[60]), 1200.0, rtol=2e-2)  # after one second
+        np.testing.assert_allclose(float(masses[-1]), 1200.0, rtol=rtol)
 
 
 def test_replanning_recovers_a_payload_the_plan_was_not_told(planned):

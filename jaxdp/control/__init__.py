@@ -7,6 +7,8 @@
 * `estimate`: the payload estimated from the measured sway (a bank of candidate payloads with
   their sensitivities, Gauss-Newton from the best).
 * `replan`: receding-horizon replanning at every tick, warm-started, with the estimate.
+* `kinds`: the controllers by name ("open-loop", "feedback", "mpc"), as the command line and
+  the MuJoCo execution (`jaxdp.simulator.controlled`) choose them.
 """
 
 from .estimate import EstimatorConfig as EstimatorConfig
@@ -18,6 +20,9 @@ from .feedback import feedback as feedback
 from .feedback import open_loop as open_loop
 from .feedback import run_closed_loop as run_closed_loop
 from .feedback import tracking_gains as tracking_gains
+from .kinds import CONTROLLERS as CONTROLLERS
+from .kinds import ControllerSpec as ControllerSpec
+from .kinds import controller_spec as controller_spec
 from .loop import ClosedLoop as ClosedLoop
 from .loop import Controller as Controller
 from .loop import LoopGrid as LoopGrid

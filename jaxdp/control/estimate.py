@@ -2,9 +2,9 @@
 
 The sway's response to the crane's motion depends on the payload mass m (eqs. 4-11: the
 grapple and the payload are two point masses on the passive joints), and the joints' motion
-is known (the inputs the controller applied; the encoders). A bank of K candidate payloads
-m_1 < ... < m_K (geometric over [low, high]) is run through the model under the applied inputs
-from the known initial state, each with the first and second derivatives s_c, s2_c of its
+is measured (the encoders). A bank of K candidate payloads m_1 < ... < m_K (geometric over
+[low, high]) is run through the model under the measured joint motion from the known initial
+state, each with the first and second derivatives s_c, s2_c of its
 sway y_c = (th5, th5', th6, th6') with respect to m (nested forward-mode autodiff through the
 RK4 step). Against the sensor's samples y_j (noise sigma), with r_c,j = (y_c,j - y_j) / sigma,
 the expansion of the residuals about candidate c,
@@ -17,14 +17,16 @@ a3 = sum s.s2, a4 = sum s2.s2). The estimate minimises E_c*(d) plus a weak prior
 (m - m_0)^2 / sigma_0^2 (m_0, sigma_0 the middle and half-width of the range) about the best
 candidate c* (least e0 plus prior): a Gauss-Newton step, then Newton steps on the quartic,
 within one candidate spacing, m_hat = m_c* + d clipped to [low, high]. Before the sway says
-anything m_hat stays at the prior; on a noiseless run it converges to the true payload
-(tested). Everything is fixed-shape and traceable: the estimator's update is part of the
+anything m_hat stays at the prior; on a noiseless run it converges to the true payload up to
+the expansion's third-order error (2e-5 relative at 1200 kg with the default 8 candidates over
+250-1500 kg; tested). Everything is fixed-shape and traceable: the estimator's update is part of the
 controller's jitted tick.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -38,7 +40,8 @@ from ..model.dynamics import sway_forcing
 from ..model.params import CraneParams
 from .loop import LoopGrid, Sensor
 
-__all__ = ["EstimatorConfig", "PayloadEstimate", "payload_estimator", "estimate_payload"]
+__all__ = ["EstimatorConfig", "PayloadEstimate", "PayloadEstimator", "payload_estimator",
+           "estimate_payload"]
 
 _DEG = math.pi / 180.0
 _OUTPUTS = state.SWAY  # th5, th5', th6, th6'
@@ -73,49 +76,48 @@ class PayloadEstimate(NamedTuple):
 
     Attributes:
       masses: the candidates m_c [kg], (K,).
-      joints: the joints and their rates now (the same for every candidate), (8,) as
-        (q, qd).
-      sway: each candidate's (th5, th5', th6, th6') now and its first and second derivatives
-        with respect to m, (3, K, 4).
-      pending: the same at the last L + 1 ticks, the oldest first, (L + 1, 3, K, 4): what
-        the delayed sample is compared with.
+      sway: each candidate's (th5, th5', th6, th6') at the last sample's time and its first
+        and second derivatives with respect to m, (3, K, 4).
+      last: the last sample used, (12,) (its joints start the next interval).
       moments: per candidate sum |r|^2, r.s, s.s + r.s2, s.s2, s2.s2 over the samples so far,
         (5, K) (r the weighted residual, s and s2 its first and second derivatives in m).
       mass: the current estimate m_hat [kg].
     """
 
     masses: Float[Array, " K"]
-    joints: Float[Array, " 8"]
     sway: Float[Array, "3 K 4"]
-    pending: Float[Array, "L1 3 K 4"]
+    last: Float[Array, " 12"]
     moments: Float[Array, "5 K"]
     mass: Float[Array, ""]
 
 
-class _Estimator(NamedTuple):
-    init: object
-    observe: object
-    advance: object
+class PayloadEstimator(NamedTuple):
+    """The estimator as two pure functions (`payload_estimator`)."""
+
+    init: Callable[[Array], PayloadEstimate]
+    observe: Callable[[PayloadEstimate, Array, Array], PayloadEstimate]
 
 
 def payload_estimator(params: CraneParams, grid: LoopGrid, sensor: Sensor = Sensor(),
-                      config: EstimatorConfig = EstimatorConfig()) -> _Estimator:
-    """The estimator's three pure functions on the loop's grid:
+                      config: EstimatorConfig = EstimatorConfig()) -> PayloadEstimator:
+    """The estimator's two pure functions on the loop's grid:
 
     * ``init(x0) -> PayloadEstimate``: the candidates at the known initial state;
     * ``observe(est, sample, i) -> PayloadEstimate``: tick i's delayed sample (taken at
-      tick i - L; ignored while i < L) scored against each candidate, the estimate updated;
-    * ``advance(est, u) -> PayloadEstimate``: the candidates moved through the tick's applied
-      inputs u (substeps, 4) to the next tick.
+      tick i - L; the repeats of the first sample while i < L are skipped): the candidates
+      moved from the last sample's time to this one's, scored against it, the estimate
+      updated.
 
-    `params` gives every other crane parameter (the plan's). The candidates share the joints
-    (double integrators under the applied inputs, integrated exactly) and the crane's forcing
-    of the sway (`jaxdp.model.dynamics.sway_forcing`); each integrates its own sway with its
-    first and second derivatives in m (nested forward-mode autodiff through the sway's RK4
-    step). The estimate minimises the residuals' second-order expansion about the best
-    candidate (a quartic in m, a few Newton steps from the Gauss-Newton step), which makes it
-    converge to the true payload on a noiseless run rather than stop at a Gauss-Newton step's
-    linearization error.
+    The candidates are driven by the *measured* joints (the encoders): over each sample
+    interval the joints start at the last sample's and move with the constant acceleration
+    that takes their rates to this sample's, integrated in `grid.substeps` RK4 steps, so
+    servo lag and any command the joints did not follow are what the sway is compared with.
+    They share the crane's forcing of the sway (`jaxdp.model.dynamics.sway_forcing`); each
+    integrates its own sway with its first and second derivatives in m (nested forward-mode
+    autodiff through the sway's RK4 step). The estimate minimises the residuals' second-order
+    expansion about the best candidate (a quartic in m, a few Newton steps from the
+    Gauss-Newton step), which makes it converge on a noiseless run rather than stop at a
+    Gauss-Newton step's linearization error. `params` gives every other crane parameter.
     """
     config = config.validate()
     L = grid.latency
@@ -124,77 +126,74 @@ def payload_estimator(params: CraneParams, grid: LoopGrid, sensor: Sensor = Sens
     sigma = jnp.array([max(sensor.noise_deg * _DEG, floor),
                        max(sensor.noise_rate_deg_s * _DEG, floor)] * 2)
     prior_mean, prior_sd = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    spacing = (hi / lo) ** (1.0 / (config.candidates - 1))
-
-    def sway_step(sway, forcing, m):  # (4,), (4, 8) -> the next (4,) for payload m
-        return sway_rk4_step(sway, forcing, grid.dt, params._replace(m=m))
+    reach = (hi / lo) ** (1.0 / (config.candidates - 1)) - 1.0  # one spacing, relative
+    interval = grid.substeps * grid.dt
 
     def candidate_step(s, ds, dds, forcing, m):  # the sway and its m-derivatives, one step
-        first = lambda s_, ds_, m_: jax.jvp(lambda a, b: sway_step(a, forcing, b), (s_, m_),
-                                            (ds_, jnp.ones_like(m_)))
+        step = lambda a, b: sway_rk4_step(a, forcing, grid.dt, params._replace(m=b))
+        first = lambda s_, ds_, m_: jax.jvp(step, (s_, m_), (ds_, jnp.ones_like(m_)))
         (s1, ds1), (_, dds1) = jax.jvp(first, (s, ds, m), (ds, dds, jnp.ones_like(m)))
         return s1, ds1, dds1
 
     def init(x0):
         dtype = x0.dtype
-        masses = jnp.asarray(jnp.geomspace(lo, hi, config.candidates), dtype)
         K = config.candidates
+        masses = jnp.asarray(jnp.geomspace(lo, hi, K), dtype)
         sway = jnp.zeros((3, K, 4), dtype).at[0].set(jnp.broadcast_to(x0[_OUTPUTS], (K, 4)))
-        joints = jnp.concatenate([x0[state.JOINTS], x0[state.JOINT_RATES]])
-        return PayloadEstimate(masses, joints, sway, jnp.broadcast_to(sway, (L + 1, 3, K, 4)),
-                               jnp.zeros((5, K), dtype), jnp.asarray(prior_mean, dtype))
+        return PayloadEstimate(masses, sway, x0, jnp.zeros((5, K), dtype),
+                               jnp.asarray(prior_mean, dtype))
+
+    def move(est, sample):  # the candidates from the last sample's time to this one's
+        q, qd = est.last[state.JOINTS], est.last[state.JOINT_RATES]
+        u = (sample[state.JOINT_RATES] - qd) / interval
+
+        def body(carry, _):
+            q, qd, (s, ds, dds) = carry
+            qs, qds = joint_stages(q, qd, u, grid.dt)
+            forcing = jax.vmap(sway_forcing, in_axes=(0, 0, None, None))(qs, qds, u, params)
+            s, ds, dds = jax.vmap(candidate_step, in_axes=(0, 0, 0, None, 0))(
+                s, ds, dds, forcing, est.masses)
+            q = q + grid.dt * qd + 0.5 * grid.dt**2 * u
+            return (q, qd + grid.dt * u, (s, ds, dds)), None
+
+        sway = jax.lax.scan(body, (q, qd, tuple(est.sway)), None, length=grid.substeps)[0][2]
+        return jnp.stack(sway)
 
     def observe(est, sample, i):
-        use = (i >= L).astype(sample.dtype)
-        y, dy, ddy = est.pending[0]
+        use = i >= L
+        sway = jnp.where(use & (i > L), move(est, sample), est.sway)
+        y, dy, ddy = sway
         r = (y - sample[_OUTPUTS][None]) / sigma[None]  # (K, 4)
         s, s2 = dy / sigma[None], ddy / sigma[None]
         dot = lambda a, b: jnp.sum(a * b, axis=-1)
-        moments = est.moments + use * jnp.stack(
+        moments = est.moments + use.astype(sample.dtype) * jnp.stack(
             [dot(r, r), dot(r, s), dot(s, s) + dot(r, s2), dot(s, s2), dot(s2, s2)])
         e0, a1, a2, a3, a4 = moments
-        prior = lambda m: (m - prior_mean) ** 2 / prior_sd**2
-        best = jnp.argmin(e0 + prior(est.masses))
+        best = jnp.argmin(e0 + (est.masses - prior_mean) ** 2 / prior_sd**2)
         m_c = est.masses[best]
         a1, a2, a3, a4 = a1[best], a2[best], a3[best], a4[best]
         # E(d) = e0 + 2 a1 d + a2 d^2 + a3 d^3 + a4 d^4 / 4 + prior(m_c + d), minimised by
-        # Newton steps from the Gauss-Newton step (a2 + 1 / sigma_0^2 > 0 near the optimum).
+        # Newton steps from the Gauss-Newton step, within one candidate spacing of m_c.
         g = lambda d: 2 * a1 + 2 * a2 * d + 3 * a3 * d**2 + a4 * d**3 + 2 * (
             m_c + d - prior_mean) / prior_sd**2
         H = lambda d: 2 * a2 + 6 * a3 * d + 3 * a4 * d**2 + 2 / prior_sd**2
-        gn = jnp.clip(-g(0.0) / jnp.maximum(H(0.0), 2 / prior_sd**2), -m_c * (spacing - 1),
-                      m_c * (spacing - 1))
+        bound = lambda d: jnp.clip(d, -reach * m_c, reach * m_c)
+        gn = bound(-g(0.0) / jnp.maximum(H(0.0), 2 / prior_sd**2))
 
         def newton(d, _):
-            step = jnp.where(H(d) > 0, -g(d) / jnp.where(H(d) > 0, H(d), 1.0), 0.0)
-            return jnp.clip(d + step, -m_c * (spacing - 1), m_c * (spacing - 1)), None
+            curved = H(d) > 0
+            return bound(d - jnp.where(curved, g(d) / jnp.where(curved, H(d), 1.0), 0.0)), None
 
         d = jax.lax.scan(newton, gn, None, length=3)[0]
-        return est._replace(moments=moments, mass=jnp.clip(m_c + d, lo, hi))
+        return PayloadEstimate(est.masses, sway, jnp.where(use, sample, est.last), moments,
+                               jnp.clip(m_c + d, lo, hi))
 
-    def advance(est, u):
-        def body(carry, u_):
-            joints, (s, ds, dds) = carry
-            q, qd = joints[:4], joints[4:]
-            qs, qds = joint_stages(q, qd, u_, grid.dt)
-            forcing = jax.vmap(sway_forcing, in_axes=(0, 0, None, None))(qs, qds, u_, params)
-            s, ds, dds = jax.vmap(candidate_step, in_axes=(0, 0, 0, None, 0))(
-                s, ds, dds, forcing, est.masses)
-            q = q + grid.dt * qd + 0.5 * grid.dt**2 * u_
-            return (jnp.concatenate([q, qd + grid.dt * u_]), (s, ds, dds)), None
-
-        joints, sway = jax.lax.scan(body, (est.joints, tuple(est.sway)), u)[0]
-        sway = jnp.stack(sway)
-        pending = jnp.concatenate([est.pending[1:], sway[None]], axis=0)
-        return est._replace(joints=joints, sway=sway, pending=pending)
-
-    return _Estimator(init, observe, advance)
+    return PayloadEstimator(init, observe)
 
 
 def estimate_payload(
     x0: Float[ArrayLike, " 12"],
     samples: Float[ArrayLike, "ticks 12"],
-    inputs: Float[ArrayLike, "ticks substeps 4"],
     params: CraneParams,
     grid: LoopGrid,
     sensor: Sensor = Sensor(),
@@ -205,20 +204,18 @@ def estimate_payload(
     Args:
       x0: the run's initial state.
       samples: the delayed sample the controller had at each tick (the sensor's sample of tick
-        i - L at row i; rows i < L are ignored).
-      inputs: the inputs applied during each tick, (ticks, substeps, 4).
+        i - L at row i; rows i < L repeat the first and are skipped).
       params, grid, sensor, config: as `payload_estimator`.
 
     Returns:
       m_hat after each tick [kg].
     """
     est = payload_estimator(params, grid, sensor, config)
-    x0 = jnp.asarray(x0)
 
     def body(e, row):
-        i, sample, u = row
-        e = est.observe(e, sample, i)
-        return est.advance(e, u), e.mass
+        e = est.observe(e, row[1], row[0])
+        return e, e.mass
 
+    samples = jnp.asarray(samples)
     ticks = jnp.arange(samples.shape[0])
-    return jax.lax.scan(body, est.init(x0), (ticks, jnp.asarray(samples), jnp.asarray(inputs)))[1]
+    return jax.lax.scan(body, est.init(jnp.asarray(x0)), (ticks, samples))[1]

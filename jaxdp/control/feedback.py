@@ -126,7 +126,7 @@ def open_loop(plan_us: Float[ArrayLike, "N 4"], grid: LoopGrid) -> Controller:
     plan_us = jnp.asarray(plan_us)
 
     def tick(ctrl, sample, i):
-        u = grid.until_tf(i, plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i)))
+        u = grid.until_tf(i, plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i), grid.dt))
         return ctrl, u, ()
 
     return Controller(lambda x0: (), tick)
@@ -152,7 +152,7 @@ def feedback(plan_us: Float[ArrayLike, "N 4"], gains: Float[ArrayLike, "N 4 12"]
         x_bar, applied = ctrl
         x_hat = predict_forward(sample, applied, dt, plan_params) if compensate else sample
         k = jnp.clip(jnp.floor(grid.tick_time(i) / h).astype(jnp.int32), 0, N - 1)
-        u_ff = plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i))
+        u_ff = plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i), dt)
         u = grid.until_tf(i, u_ff + (K[k] @ (x_hat - x_bar))[None])
         x_bar = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, plan_params), None), x_bar,
                              u_ff)[0]

@@ -10,7 +10,10 @@ until the next tick; the crane (`true_params`: its payload, its damping) moves u
 ticks covering tf plus the hold time over which residual sway is measured) and returns a
 `ClosedLoop`: the true state, the applied inputs, and, for comparison, the plan's reference
 state on the same grid and the controller's correction to the plan's inputs. After tf the
-crane holds still (u = 0) and the sway decays on its own.
+crane holds still (joint rates and inputs zero) and the sway decays on its own. The
+controllers apply, over each fine step, the mean of their held inputs over it
+(`held_mean`), so the joints follow the plan exactly whether or not its grid and the loop's
+align.
 
 Controllers (`jaxdp.control.open_loop`, `feedback`, `replanning`) are pairs of pure functions
 over their own state, so the whole loop is one `lax.scan`: jit it, vmap it over keys, payloads
@@ -146,11 +149,26 @@ def loop_grid(tf: float, sensor: Sensor = Sensor(), max_dt: float = 1e-3,
     return substeps, math.ceil((tf + hold_time) / tick - 1e-9)
 
 
-def plan_inputs_on_grid(us: Float[Array, "N 4"], tf, t: Float[Array, " T"]) -> Float[Array, "T 4"]:
-    """The plan's held input at times t (zero from tf on)."""
-    N = us.shape[0]
-    k = jnp.clip(jnp.floor(t / (tf / N)).astype(jnp.int32), 0, N - 1)
-    return jnp.where((t < tf)[:, None], us[k], 0.0)
+def held_mean(us: Float[Array, "M 4"], start, h, t: Float[Array, " T"],
+              dt) -> Float[Array, "T 4"]:
+    """The mean over [t, t + dt] of inputs `us` held over steps of `h` from `start` (zero
+    outside [start, start + M h]): exactly what a fine step of `dt` from t must apply for the
+    joint rates to follow the held inputs without drift, whether or not the grids align."""
+    M = us.shape[0]
+
+    def rate(tau):  # the integral of the held inputs from start to tau, (T, 4)
+        s = jnp.clip((tau - start) / h, 0.0, M)
+        k = jnp.clip(jnp.floor(s).astype(jnp.int32), 0, M - 1)
+        before = jnp.concatenate([jnp.zeros((1, 4), us.dtype), jnp.cumsum(us, axis=0)])[k]
+        return h * (before + (s - k)[:, None] * us[k])
+
+    return (rate(t + dt) - rate(t)) / dt
+
+
+def plan_inputs_on_grid(us: Float[Array, "N 4"], tf, t: Float[Array, " T"],
+                        dt) -> Float[Array, "T 4"]:
+    """The plan's inputs over fine steps of `dt` from times t (`held_mean`; zero from tf on)."""
+    return held_mean(us, 0.0, tf / us.shape[0], t, dt)
 
 
 def predict_forward(sample: Float[Array, " 12"], applied: Float[Array, "L 4"], dt,
@@ -196,8 +214,16 @@ def run_controller(
     T = ticks * substeps
     x0 = initial_state(maneuver).astype(dtype)
     t = jnp.arange(T + 1, dtype=dtype) * grid.dt
-    u_ff = plan_inputs_on_grid(plan_us, grid.tf, t[:-1])
-    _, ref = jax.lax.scan(lambda x, u: (rk4_step(x, u, grid.dt, plan_params),) * 2, x0, u_ff)
+    u_ff = plan_inputs_on_grid(plan_us, grid.tf, t[:-1], grid.dt)
+
+    def held_step(params):  # one fine step; from tf on the crane holds (joint rates zero)
+        def step(z, u_t):
+            u_, t_ = u_t
+            z = rk4_step(jnp.where(t_ >= grid.tf, state.stop_joints(z), z), u_, grid.dt, params)
+            return z, z
+        return step
+
+    _, ref = jax.lax.scan(held_step(plan_params), x0, (u_ff, t[:-1]))
     reference = jnp.concatenate([x0[None], ref], axis=0)
 
     noise = jax.random.normal(key, (ticks, 12), dtype) * sensor.sigma(dtype)[None]
@@ -208,8 +234,7 @@ def run_controller(
         samples = jnp.concatenate([samples[1:], (x + noise[i])[None]], axis=0)
         ctrl, u, info = controller.tick(ctrl, samples[0], i)
         u = grid.until_tf(i, u)
-        x_end, xs = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, grid.dt, true_params),) * 2,
-                                 x, u)
+        x_end, xs = jax.lax.scan(held_step(true_params), x, (u, grid.step_times(i)))
         return (x_end, ctrl, samples), (xs, u, info)
 
     first = jnp.broadcast_to(x0 + noise[0], (L + 1, 12))

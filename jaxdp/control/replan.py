@@ -1,8 +1,11 @@
 """Receding-horizon replanning: the rest of the maneuver planned again at every sensor tick.
 
-At tick i (time t_i < tf) the replanner takes the delayed sample, carries it to now through
-the model under the inputs applied since (the latency predictor of `jaxdp.control.feedback`),
-and solves the planner's own problem (eq. 27) for what is left of the maneuver:
+At tick i (time t_i < tf) the replanner starts from an observer's state x_hat(t_i): the joints
+are the command's own (the controller integrates what it sends, so a servo that lags behind is
+a disturbance the sway shows, not a new start the plan would be shifted by), the sway the
+model's prediction under the inputs sent, moved by `observer_gain` times the innovation of
+each delayed sample (a fixed-gain observer with the latency handled by prediction). From there
+it solves the planner's own problem (eq. 27) for what is left of the maneuver:
 
     minimise  sum_j (w / 2) |u_j - r_j|^2 + (p / 2) |x_M - x_f|^2,   x_0 = x_hat(t_i),
 
@@ -41,7 +44,7 @@ from ..planning import models
 from ..planning.nominal import quintic_inputs
 from ..planning.planner import PlannerConfig, _optimize
 from .estimate import EstimatorConfig, payload_estimator
-from .loop import Controller, LoopGrid, Sensor, predict_forward
+from .loop import Controller, LoopGrid, Sensor, held_mean
 
 __all__ = ["ReplanConfig", "Replan", "replan_tick", "resample_inputs", "replanning"]
 
@@ -158,7 +161,7 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
     M = config.planner.steps
     N = plan_us.shape[0]
     tf = grid.tf
-    dt, sub = grid.dt, grid.substeps
+    dt = grid.dt
     estimator = payload_estimator(plan_params, grid, sensor, config.estimator)
 
     def init(x0):
@@ -168,26 +171,24 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
         current = Replan(us, jnp.zeros((), dtype), h0, jnp.zeros((), dtype),
                          jnp.zeros((), jnp.int32), jnp.array(True))
         observer = (x0, jnp.broadcast_to(x0, (grid.latency + 1, 12)))
-        return current, jnp.zeros((grid.latency * sub, 4), dtype), estimator.init(x0), observer
+        return current, estimator.init(x0), observer
 
     def tick(ctrl, sample, i):
-        current, applied, est, (x_obs, past) = ctrl
+        current, est, (x_obs, past) = ctrl
         t = grid.tick_time(i)
         if config.estimate:
             est = estimator.observe(est, sample, i)
             params = plan_params._replace(m=est.mass.astype(dtype))
         else:
             params = plan_params
-        # The observer: its state now, moved by alpha times the sway's innovation at the
-        # delayed sample's time; the joints are the (exact) sample's, predicted forward.
-        forward = predict_forward(sample, applied, dt, params)
-        # The correction shifts the estimates still waiting for their samples too (to first
-        # order over the latency), so that no sample's innovation is counted twice.
+        # The observer: its sway now, moved by alpha times the innovation of the delayed
+        # sample (the correction shifts the predictions still waiting for their samples too,
+        # to first order over the latency, so that no innovation is counted twice); its
+        # joints are the command's own.
         innovation = (sample - past[0]).at[state.JOINTS].set(0.0).at[state.JOINT_RATES].set(0.0)
         correction = config.observer_gain * innovation
         past = past + correction[None]
-        x_hat = (x_obs + correction).at[state.JOINTS].set(
-            forward[state.JOINTS]).at[state.JOINT_RATES].set(forward[state.JOINT_RATES])
+        x_hat = x_obs + correction
 
         def solve(current):
             h = (tf - t) / M
@@ -197,15 +198,12 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
 
         replan = (tf - t) >= config.min_horizon
         current = jax.lax.cond(replan, solve, lambda c: c, current)
-        u = grid.until_tf(i, resample_inputs(current.us, current.start, current.h,
-                                             grid.step_times(i) + 0.5 * dt))
-        applied = jnp.concatenate([applied, u], axis=0)[u.shape[0]:]
-        if config.estimate:
-            est = estimator.advance(est, u)
+        u = grid.until_tf(i, held_mean(current.us, current.start, current.h,
+                                       grid.step_times(i), dt))
         x_obs = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, params), None), x_hat, u)[0]
         past = jnp.concatenate([past[1:], x_obs[None]], axis=0)
         info = {"mass": est.mass if config.estimate else jnp.asarray(plan_params.m, dtype),
                 "replanned": replan, "iterations": jnp.where(replan, current.iterations, 0)}
-        return (current, applied, est, (x_obs, past)), u, info
+        return (current, est, (x_obs, past)), u, info
 
     return Controller(init, tick)

@@ -1,0 +1,213 @@
+"""Controllers run against the MuJoCo crane through its servos and 60 Hz command path.
+
+`jaxdp.control` closes the loop on the equations. Here the same controllers (a
+`jaxdp.control.ControllerSpec`: open loop, TV-LQR feedback, replanning) drive the MuJoCo model
+of `jaxdp.simulator.servo`: a batch of cases, one jitted controller tick vmapped over them, and
+between the ticks C MuJoCo stepping each case's servo model (its payload mass, hinge damping
+and servo gains) at the physics timestep. At tick i (t_i = i / rate):
+
+1. the sensor samples the MuJoCo state: th5, th6 and their rates with Gaussian noise, the
+   joints exactly; the controller gets the sample from `latency` ticks before;
+2. the controller returns joint accelerations for the tick; integrated exactly (double
+   integrators) from the command's own state they give the next 60 Hz command sample
+   (q, qd)(t_{i+1}), which a machine controller would send (from tf on: its pose at rest);
+3. the servos track the command linearly interpolated from the current sample to the next
+   (`mode="linear"` of `jaxdp.simulator.command`), with gravity feed-forward at the sample
+   poses interpolated the same way: tau = kp (q_cmd - q) + kv (qd_cmd - qd) + tau_ff.
+
+What the servos do not track (their lag at 2-8 Hz bandwidth, the payload they were not told)
+is what the controller has to see in the sway. The residual sway is max |th5|, |th6| over
+every physics step from tf on; a case whose MuJoCo time stops advancing (a silent reset) or
+whose state is not finite is flagged `diverged`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..control.kinds import ControllerSpec
+from ..control.loop import LoopGrid, Sensor, loop_grid
+from ..metrics import HOLD_TIME
+from ..model import state
+from ..model.maneuvers import Maneuver, initial_state
+from ..model.params import CraneParams
+from .execute import case_model
+from .model import import_mujoco, qpos_qvel_to_state, state_to_qpos_qvel
+from .servo import gravity_load, servo_ctrl
+
+__all__ = ["ControlCases", "ControlledExecution", "execute_controller"]
+
+
+class ControlCases(NamedTuple):
+    """A batch of controlled executions (leading axis B on every array field).
+
+    Attributes:
+      maneuver: the maneuvers (a `Maneuver` of (B, ...) leaves; tf may differ).
+      plan_us: the plans the controllers execute, (B, N, 4).
+      plan_params: the crane the plans assume (one `CraneParams` for all).
+      payload_mass: the simulated payload m (B,) [kg], unknown to the plans.
+      b5, b6: the simulated hinge damping (B,).
+      kp, kv: servo gains (B, 4) (`jaxdp.simulator.servo.servo_gains`).
+      key: sensor-noise keys (B,).
+    """
+
+    maneuver: Maneuver
+    plan_us: Any
+    plan_params: CraneParams
+    payload_mass: Any
+    b5: Any
+    b6: Any
+    kp: Any
+    kv: Any
+    key: Any
+
+
+class ControlledExecution(NamedTuple):
+    """Results of `execute_controller` (NumPy arrays).
+
+    Attributes:
+      t: the recorded physics times (R,) [s].
+      x: the recorded states (B, R, 12).
+      command: the 60 Hz command samples (B, ticks + 1, 8) as (q, qd).
+      residual_sway: max |th5|, |th6| over t >= tf, every physics step (B, 2) [rad].
+      diverged: (B,) bool.
+      info: the controllers' per-tick reports (leaves (B, ticks, ...)).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    command: np.ndarray
+    residual_sway: np.ndarray
+    diverged: np.ndarray
+    info: Any
+
+
+def execute_controller(
+    model,
+    spec: ControllerSpec,
+    cases: ControlCases,
+    sensor: Sensor = Sensor(),
+    hold_time: float = HOLD_TIME,
+    record_every: int = 10,
+    progress=None,
+) -> ControlledExecution:
+    """Run `spec`'s controller on every case in C MuJoCo (see the module docstring).
+
+    Args:
+      model: from `jaxdp.simulator.servo.servo_model` (its timestep is the physics step; the
+        payload, damping and gains come from the cases).
+      spec: the controller (`jaxdp.control.controller_spec`).
+      cases: `ControlCases`.
+      sensor: sampling, noise, latency.
+      hold_time: simulated time after the longest tf [s].
+      record_every: keep every n-th physics step's state.
+      progress: None, or a callable (ticks done, ticks) called every second of simulated time.
+
+    Returns:
+      `ControlledExecution`.
+    """
+    mujoco = import_mujoco()
+    from mujoco import rollout
+
+    sensor = Sensor(*sensor).validate()
+    dtype = jnp.asarray(cases.plan_us).dtype
+    B = int(np.shape(cases.payload_mass)[0])
+    tf = np.asarray(cases.maneuver.tf, float).reshape(B)
+    substeps, ticks = loop_grid(float(tf.max()), sensor, hold_time=hold_time)
+    tick_s = 1.0 / sensor.rate_hz
+    ts = float(model.opt.timestep)
+    L = sensor.latency
+
+    def grid_of_case(m):
+        return LoopGrid(jnp.asarray(m.tf, dtype), jnp.asarray(tick_s / substeps, dtype),
+                        substeps, L)
+
+    def prepare(m, us):
+        return spec.prepare(m, us, cases.plan_params)
+
+    data = jax.jit(jax.vmap(prepare))(cases.maneuver, jnp.asarray(cases.plan_us))
+    x0 = np.asarray(jax.vmap(initial_state)(cases.maneuver), float)
+    init = jax.jit(jax.vmap(lambda d, m, x: spec.make(d, grid_of_case(m)).init(x)))
+    tick = jax.jit(jax.vmap(lambda d, m, c, s, i: spec.make(d, grid_of_case(m)).tick(c, s, i),
+                            in_axes=(0, 0, 0, 0, None)))
+    ctrl = init(data, cases.maneuver, jnp.asarray(x0, dtype))
+
+    sigma = np.asarray(sensor.sigma(), float)
+    noise = np.asarray(jax.vmap(lambda k: jax.random.normal(k, (ticks, 12)))(cases.key)) * sigma
+
+    models = [case_model(model, cases.payload_mass[b], cases.b5[b], cases.b6[b],
+                         np.asarray(cases.kp[b]), np.asarray(cases.kv[b])) for b in range(B)]
+    spec_state = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    scratch = mujoco.MjData(models[0])
+    full = []
+    for mb, x in zip(models, x0):
+        scratch.qpos[:], scratch.qvel[:] = state_to_qpos_qvel(mb, x)
+        scratch.time = 0.0
+        buf = np.empty(mujoco.mj_stateSize(mb, spec_state))
+        mujoco.mj_getState(mb, scratch, buf, spec_state)
+        full.append(buf)
+    full = np.stack(full)
+    nq, nv = models[0].nq, models[0].nv
+    datas = [mujoco.MjData(models[0]) for _ in range(min(B, os.cpu_count() or 1))]
+
+    kp, kv = np.asarray(cases.kp, float), np.asarray(cases.kv, float)
+    q_c = x0[:, state.JOINTS].copy()
+    qd_c = x0[:, state.JOINT_RATES].copy()
+    tau = np.stack([gravity_load(mb, q)[0] for mb, q in zip(models, q_c)])
+    commands = [np.concatenate([q_c, qd_c], axis=1)]
+    x_now = x0.copy()
+    samples = [x_now + noise[:, 0]] * (L + 1)
+    step_count = 0
+    recorded, rec_t, infos = [x_now[:, None]], [np.zeros(1)], []
+    peak = np.zeros((B, 2))
+    diverged = np.zeros(B, bool)
+    dt = tick_s / substeps
+    for i in range(ticks):
+        samples = samples[1:] + [x_now + noise[:, i]]
+        ctrl, u, info = tick(data, cases.maneuver, ctrl, jnp.asarray(samples[0], dtype), i)
+        infos.append(info)
+        u = np.asarray(u, float)  # (B, substeps, 4)
+        # the command's own state through the tick: exact on the double integrators
+        q_next, qd_next = q_c.copy(), qd_c.copy()
+        for k in range(substeps):
+            q_next += dt * qd_next + 0.5 * dt**2 * u[:, k]
+            qd_next += dt * u[:, k]
+        qd_next[(i + 1) * tick_s >= tf - 1e-9] = 0.0  # from tf on the command holds its pose
+        tau_next = np.stack([gravity_load(mb, q)[0] for mb, q in zip(models, q_next)])
+        # the physics steps of this tick, each applying the command at its start time
+        t0, t1 = i * tick_s, (i + 1) * tick_s
+        steps = math.ceil(t1 / ts - 1e-9) - step_count
+        t = (step_count + np.arange(steps)) * ts
+        a = ((t - t0) / tick_s)[None, :, None]
+        q_cmd = q_c[:, None] + a * (q_next - q_c)[:, None]
+        qd_cmd = np.broadcast_to(((q_next - q_c) / tick_s)[:, None], q_cmd.shape)
+        ff = tau[:, None] + a * (tau_next - tau)[:, None]
+        ctrls = servo_ctrl(q_cmd, qd_cmd, ff, kp[:, None], kv[:, None])
+        out, _ = rollout.rollout(models, datas, full, ctrls)
+        full = out[:, -1]
+        step_count += steps
+        x_steps = qpos_qvel_to_state(models[0], out[:, :, 1:1 + nq], out[:, :, 1 + nq:1 + nq + nv])
+        t_steps = t + ts
+        late = (t_steps[None, :] >= tf[:, None] - 1e-9)[:, :, None]
+        peak = np.maximum(peak, np.where(late, np.abs(state.sway_angles(x_steps)), 0.0).max(1))
+        diverged |= np.any(np.abs(out[:, :, 0] - t_steps[None]) > 0.5 * ts, axis=1)
+        diverged |= ~np.all(np.isfinite(x_steps), axis=(1, 2))
+        keep = (np.round(t_steps / ts).astype(int) % record_every) == 0
+        if keep.any():
+            recorded.append(x_steps[:, keep])
+            rec_t.append(t_steps[keep])
+        x_now = x_steps[:, -1]
+        q_c, qd_c, tau = q_next, qd_next, tau_next
+        commands.append(np.concatenate([q_c, qd_c], axis=1))
+        if progress is not None and (i + 1) % int(sensor.rate_hz) == 0:
+            progress(i + 1, ticks)
+    info = jax.tree.map(lambda *leaves: np.stack([np.asarray(v) for v in leaves], axis=1),
+                        *infos)
+    return ControlledExecution(np.concatenate(rec_t), np.concatenate(recorded, axis=1),
+                               np.stack(commands, axis=1), peak, diverged, info)

@@ -1,0 +1,82 @@
+"""Controllers against the MuJoCo crane through its servos (`jaxdp.simulator.controlled`): the
+open-loop controller is the 60 Hz servo execution, feedback and replanning recover a payload the
+plan was not told, bad input is named."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+import jaxdp  # noqa: E402
+from jaxdp.control import ReplanConfig, Sensor, controller_spec  # noqa: E402
+from jaxdp.model.maneuvers import goal_state, initial_state  # noqa: E402
+from jaxdp.simulator.controlled import ControlCases, execute_controller  # noqa: E402
+from jaxdp.simulator.evaluate import evaluate_plans  # noqa: E402
+from jaxdp.simulator.servo import ServoGains, servo_gains, servo_model  # noqa: E402
+
+P = jaxdp.CraneParams().with_hinge("physical")  # the simulator's hinge, as evaluate plans
+B = jaxdp.maneuver("B")
+N = 100
+HOLD = 4.0
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = servo_model(P)
+    plan = jaxdp.plan(B, P, jaxdp.PlannerConfig(steps=N))
+    q_us, _ = jaxdp.plan_quintic(B, P, N)
+    kp, kv = servo_gains(model, np.asarray(initial_state(B)), ServoGains())
+    return model, plan, q_us, kp, kv
+
+
+def _cases(us_list, masses, kp, kv, seed=0):
+    n = len(us_list)
+    stack = lambda v: jax.tree.map(lambda a: jnp.stack([a] * n), v)
+    return ControlCases(stack(B), jnp.stack(us_list), P, np.asarray(masses, float),
+                        np.full(n, P.b5), np.full(n, P.b6), np.tile(kp, (n, 1)),
+                        np.tile(kv, (n, 1)), jax.random.split(jax.random.key(seed), n))
+
+
+def test_the_open_loop_controller_is_the_servo_execution(setup):
+    # The plan's 60 Hz command, linear between samples: the plain servo evaluation.
+    model, plan, q_us, kp, kv = setup
+    quiet = Sensor(noise_deg=0.0, noise_rate_deg_s=0.0)
+    run = execute_controller(model, controller_spec("open-loop", quiet),
+                             _cases([q_us, plan.us], [495.0, 495.0], kp, kv), quiet, HOLD)
+    ref = evaluate_plans({"quintic": q_us, "dp": plan.us}, B, P, command="plain", hold=HOLD)
+    assert not run.diverged.any()
+    # the same commands and sway, up to the float rounding of two ways to integrate the plan
+    np.testing.assert_allclose(run.command[:, :, :4], ref.samples_q, atol=1e-6)
+    np.testing.assert_allclose(run.command[:, :, 4:], ref.samples_qd, atol=1e-6)
+    np.testing.assert_allclose(run.residual_sway, ref.residual_sway, rtol=1e-4)
+    goal = np.asarray(goal_state(B))[[0, 2, 4, 6]]
+    np.testing.assert_allclose(run.command[:, -1, :4], np.stack([goal, goal]), atol=1e-6)
+
+
+def test_closed_loop_recovers_an_unknown_payload_in_mujoco(setup):
+    # 1500 kg, 0.1 deg of noise, one tick late, 4 Hz servos: feedback and replanning with the
+    # payload estimate leave far less than the open-loop plan.
+    model, plan, q_us, kp, kv = setup
+    cases = _cases([plan.us], [1500.0], kp, kv)
+    quintic = execute_controller(model, controller_spec("open-loop"),
+                                 _cases([q_us], [1500.0], kp, kv), Sensor(), HOLD)
+    out = {}
+    for kind in ("open-loop", "feedback", "mpc"):
+        spec = controller_spec(kind, replan=ReplanConfig(
+            planner=jaxdp.PlannerConfig(steps=50, method="lnt")))
+        run = execute_controller(model, spec, cases, Sensor(), HOLD)
+        assert not run.diverged.any()
+        out[kind] = float(run.residual_sway.max() / quintic.residual_sway.max())
+        if kind == "mpc":
+            np.testing.assert_allclose(run.info["mass"][0, -1], 1500.0, rtol=0.05)
+    assert out["open-loop"] > 0.1, out
+    assert out["feedback"] < 0.3 * out["open-loop"], out
+    assert out["mpc"] < 0.3 * out["open-loop"], out
+
+
+def test_an_unknown_controller_is_named():
+    with pytest.raises(jaxdp.SettingError) as e:
+        controller_spec("pid")
+    assert e.value.name == "controller"
