@@ -288,12 +288,41 @@ def test_evaluate_writes_the_commanded_60hz_trajectory(evaluated):
         (["--bandwidth", "0"], "--bandwidth must be"),
         (["--payload", "-5"], "--payload must be"),
         (["--tf", "0"], "--tf must be"),
+        (["--controller", "mpc", "--sensor-noise", "-1"], "--sensor-noise must be"),
+        (["--controller", "feedback", "--latency", "-1"], "--latency must be"),
+        (["--shaper", "zvd"], "--shaper needs --controller"),
+        (["--payload-range", "250", "1500"], "--payload-range needs --controller"),
+        (["--controller", "mpc", "--command", "ilc"], "--command ilc needs"),
+        (["--controller", "mpc", "--payload-range", "900", "300"], "--payload-range"),
     ],
 )
 def test_evaluate_bad_input_names_the_option(argv, match, capsys):
     rc = cli.main(["evaluate", "--maneuver", "B", "--no-files"] + argv)
     assert rc == 2
     assert match in capsys.readouterr().err
+
+
+def test_evaluate_with_a_controller_on_an_unknown_payload(tmp_path):
+    # The 495 kg plan on a 1500 kg crane, replanned at 60 Hz on the sway sensed in MuJoCo,
+    # beside the quintic and ZVD shaping through the same command path.
+    pytest.importorskip("mujoco")
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxdp", "evaluate", "--maneuver", "B", "--steps", "80",
+         "--controller", "mpc", "--payload-actual", "1500", "--shaper", "zvd",
+         "--out", str(tmp_path), "--json", "-"],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    r = s["residual_sway_deg"]
+    assert s["payload_mass_kg"] == 1500.0 and s["controller"]["kind"] == "mpc"
+    assert s["controller"]["sensor_noise_deg"] == 0.1 and s["controller"]["latency_ticks"] == 1
+    assert abs(s["controller"]["payload_estimate_kg"] - 1500.0) < 100.0
+    assert max(r["dp"]) < 0.05 * max(r["quintic"]), r  # the open-loop plan leaves about 20 %
+    assert s["shaper"]["kind"] == "zvd" and s["shaper"]["tf_s"] > s["tf_s"]
+    assert max(s["shaper"]["residual_sway_deg"]) < max(r["quintic"])
+    assert s["diverged"] == {"quintic": False, "dp": False, "shaper": False}
+    assert os.path.getsize(s["files"]["npz"]) > 0
 
 
 def test_compile_cache_is_filled_then_reused(tmp_path):

@@ -46,6 +46,8 @@ _FLAGS = {
     "count": "--samples",
     "form": "--robust-form",
     "timing": "--shaper-timing",
+    "noise_deg": "--sensor-noise",
+    "noise_rate_deg_s": "--sensor-noise",
 }
 
 SOLVER_HELP = ("LQ solve per pass: riccati (the DP of eqs. 19-22; iLQR line search) or gramian "

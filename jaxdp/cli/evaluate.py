@@ -15,9 +15,11 @@ import time
 from .. import units
 from ..metrics import HOLD_TIME
 from ..model import state
+from ..control.kinds import CONTROLLERS
 from ..simulator.model import INSTALL_HINT
+from ..validation import SettingError
 from . import args as cli_args
-from .plan import plan_summary, setup
+from .plan import plan_summary, setup, shaped_baseline
 from .report import (
     EXIT_FAILED,
     PlanFailed,
@@ -56,6 +58,16 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]} measured in
   interpolation, hinge, servo {bandwidth_hz, damping_ratio, timestep_s,
   rate_hz}, payload_mass_kg, simulate_seconds, and the keys of jaxdp plan's
   JSON for the plan itself (plan_seconds, method, steps, tf_s, maneuver, ...).
+
+With --controller the DP plan runs through a controller at 60 Hz on sway
+sensed in the simulator (--sensor-noise, --latency): open-loop, feedback
+(TV-LQR along the plan) or mpc (replanning every tick with the payload
+estimated from the sway); the quintic, and the shaped quintic of --shaper,
+run open loop through the same command path (--command servo-aware corrects
+each sample online, plain sends the motion as it is). --payload-actual KG
+sets the simulated payload, --payload-range LO HI plans robustly and bounds
+the mpc's estimate. JSON adds controller {kind, sensor_noise_deg, ...,
+payload_estimate_kg} and shaper {residual_sway_deg, ratio, tf_s}.
 
 exit codes: 0 ok, 2 bad input, 1 a plan that is not finite or a simulation
   that diverged.
@@ -120,12 +132,30 @@ def add_parser(sub) -> None:
         help="servo bandwidth [Hz] of all four joints, > 0 (default 4, critically damped)",
     )
     e.add_argument(
-        "--payload",
+        "--payload", "--payload-actual",
+        dest="payload",
         type=float,
         default=None,
         help="simulated payload mass m [kg] (grapple and logs), > 0 (default Table I's "
-        "495); the plan keeps assuming 495",
+        "495); the plan keeps assuming 495 (or --payload-range)",
     )
+    cli_args.add_robust_arguments(e)
+    cli_args.add_shaper_arguments(e)
+    g = e.add_argument_group("closed loop (a controller on measured sway)")
+    g.add_argument("--controller", default=None, choices=CONTROLLERS,
+                   help="run the plan through a controller at 60 Hz on the simulator's sensed "
+                   "sway: open-loop (the plan as planned), feedback (TV-LQR along the plan), "
+                   "mpc (replanning at every tick with the payload estimated from the sway, "
+                   "over --payload-range or 250-1500 kg); the quintic (and the shaper) run open "
+                   "loop through the same command path. Without it: the offline command of "
+                   "--command")
+    g.add_argument("--sensor-noise", type=float, default=0.1,
+                   help="--controller: sensor noise [deg] on th5, th6 (and deg/s on their "
+                   "rates), >= 0 (default 0.1)")
+    g.add_argument("--latency", type=int, default=1,
+                   help="--controller: the controller uses the sample this many 60 Hz ticks "
+                   "old, >= 0 (default 1)")
+    g.add_argument("--seed", type=int, default=0, help="--controller: sensor-noise seed")
     e.set_defaults(func=run)
 
 
@@ -137,6 +167,21 @@ def run(args) -> int:
     if args.payload is not None:
         check_payload(args.payload)
     name, m, params, config, custom = setup(args)
+    samples = cli_args.robust_samples(args, params.with_hinge(args.hinge))
+    sensor = _sensor(args)
+    shaped = None
+    if args.shaper is not None:
+        if args.controller is None:
+            raise SettingError("--shaper", "--shaper needs --controller (the shaped quintic "
+                               "runs through the controller's command path)")
+        shaped = shaped_baseline(m, params, config.steps, args.shaper, args.shaper_timing,
+                                 args.payload_range)
+    if args.controller is not None and args.command == "ilc":
+        raise SettingError("--command", "--command ilc needs a repeated maneuver; with "
+                           "--controller use servo-aware or plain")
+    if samples is not None and args.controller is None:
+        raise SettingError("--payload-range", "--payload-range needs --controller (the "
+                           "robust plan runs through the controller's command path)")
     try:
         import mujoco  # noqa: F401
     except ImportError:
@@ -151,11 +196,15 @@ def run(args) -> int:
            "compiling the planner and the check on first use")
     try:
         summary, arrays = plan_summary(name, m, plan_params, config, custom,
-                                       cache=args.compile_cache)
+                                       cache=args.compile_cache, samples=samples,
+                                       form=args.robust_form, payload_range=args.payload_range)
     except PlanFailed as e:
         error(str(e))
         return EXIT_FAILED
     sim_params = params if args.payload is None else params._replace(m=args.payload)
+    if args.controller is not None:
+        return _run_controlled(args, name, m, plan_params, sim_params, config, summary, arrays,
+                               gains, sensor, shaped)
     t0 = time.perf_counter()
     sim = evaluate_plans(
         {"quintic": arrays["quintic_us"], "dp": arrays["us"]},
@@ -193,6 +242,95 @@ def run(args) -> int:
         return EXIT_FAILED
     if not args.no_files:
         outdir = args.out or os.path.join("out", f"evaluate_{name}_{config.method}")
+        summary["files"] = write_sim_files(outdir, m, summary, arrays, sim)
+    return emit(args, summary, format_evaluate_table)
+
+
+def _sensor(args):
+    from ..control import Sensor
+
+    return Sensor(noise_deg=args.sensor_noise, noise_rate_deg_s=args.sensor_noise,
+                  latency=args.latency).validate()
+
+
+def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arrays, gains,
+                    sensor, shaped) -> int:
+    """--controller: the plan through the controller, the quintic (and the shaped quintic) open
+    loop, all on the simulator's sensed sway (`jaxdp.simulator.controlled`)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from ..control import EstimatorConfig, ReplanConfig, controller_spec
+    from ..model.maneuvers import initial_state
+    from ..simulator.controlled import ControlCases, execute_controller
+    from ..simulator.evaluate import SimulatedPlans
+    from ..simulator.servo import servo_gains, servo_model
+
+    lo, hi = args.payload_range if args.payload_range is not None else (250.0, 1500.0)
+    replan = ReplanConfig(estimator=EstimatorConfig(low=lo, high=hi) if lo < hi
+                          else EstimatorConfig())
+    model = servo_model(sim_params)
+    x0 = np.asarray(initial_state(m), float)
+    kp, kv = servo_gains(model, x0, gains)
+    key = jax.random.key(args.seed)
+    runs = {"quintic": ("open-loop", arrays["quintic_us"], m),
+            "dp": (args.controller, arrays["us"], m)}
+    if shaped is not None:
+        runs["shaper"] = ("open-loop", np.asarray(shaped["us"]), m._replace(tf=shaped["tf"]))
+    results = {}
+    t0 = time.perf_counter()
+    for label, (kind, us, maneuver) in runs.items():
+        notice(args, f"jaxdp evaluate: {label} ({kind}) in MuJoCo")
+        us = jnp.asarray(us)
+        one = lambda v: jax.tree.map(lambda a: jnp.asarray(a)[None], v)
+        cases = ControlCases(one(maneuver), us[None], plan_params,
+                             np.array([float(sim_params.m)]), np.array([float(sim_params.b5)]),
+                             np.array([float(sim_params.b6)]), kp[None], kv[None], key[None])
+        spec = controller_spec(kind, sensor, replan=replan)
+        results[label] = execute_controller(model, spec, cases, sensor, HOLD_TIME,
+                                            command=args.command)
+    sim_seconds = time.perf_counter() - t0
+    res = {k: np.degrees(r.residual_sway[0]) for k, r in results.items()}
+    q = res["quintic"]
+    ratio = lambda v: [finite_or_none(d / b) if b > 0 else None for d, b in zip(v, q)]
+    equations = {"residual_sway_deg": summary["residual_sway_deg"], "ratio": summary["ratio"]}
+    controller = {"kind": args.controller, "sensor_noise_deg": sensor.noise_deg,
+                  "sensor_noise_deg_s": sensor.noise_rate_deg_s, "latency_ticks": sensor.latency,
+                  "rate_hz": sensor.rate_hz, "seed": args.seed}
+    dp_info = results["dp"].info
+    if args.controller == "mpc":
+        controller.update(payload_estimate_kg=float(dp_info["mass"][0, -1]),
+                          estimator_range_kg=[lo, hi])
+    diverged = {k: bool(r.diverged[0]) for k, r in results.items()}
+    summary.update(
+        command="evaluate", residual_sway_deg={"quintic": q.tolist(), "dp": res["dp"].tolist()},
+        ratio=ratio(res["dp"]), equations=equations, diverged=diverged, sim="mujoco",
+        command_kind=args.command, interpolation="linear", hinge=args.hinge,
+        servo={"bandwidth_hz": list(gains.bandwidth_hz),
+               "damping_ratio": list(gains.damping_ratio), "timestep_s": 1e-3, "rate_hz": 60.0},
+        payload_mass_kg=float(sim_params.m), simulate_seconds=sim_seconds, controller=controller)
+    if shaped is not None:
+        summary["shaper"] = {"kind": shaped["kind"], "timing": shaped["timing"],
+                             "design_payload_kg": shaped["design_payload_kg"],
+                             "tf_s": float(shaped["tf"]), "shaper_s": shaped["shaper_seconds"],
+                             "residual_sway_deg": res["shaper"].tolist(),
+                             "ratio": ratio(res["shaper"])}
+    summary["units"]["residual_sway_deg"] = "deg (th5, th6), measured in the simulator"
+    if any(diverged.values()) or not all(np.all(np.isfinite(v)) for v in res.values()):
+        error(f"the simulation diverged ({diverged}); try a lower --bandwidth")
+        return EXIT_FAILED
+    if not args.no_files:
+        outdir = args.out or os.path.join("out", f"evaluate_{name}_{config.method}_"
+                                          f"{args.controller}")
+        qr, dr = results["quintic"], results["dp"]
+        ticks = np.arange(dr.command.shape[1]) / sensor.rate_hz
+        n = min(qr.command.shape[1], dr.command.shape[1])
+        sim = SimulatedPlans(("quintic", "dp"), dr.t, np.stack([qr.x[0], dr.x[0]]), ticks[:n],
+                             np.stack([qr.command[0, :n, :4], dr.command[0, :n, :4]]),
+                             np.stack([qr.command[0, :n, 4:], dr.command[0, :n, 4:]]),
+                             np.stack([qr.residual_sway[0], dr.residual_sway[0]]),
+                             np.array([diverged["quintic"], diverged["dp"]]))
         summary["files"] = write_sim_files(outdir, m, summary, arrays, sim)
     return emit(args, summary, format_evaluate_table)
 
@@ -275,6 +413,17 @@ def format_evaluate_table(summary: dict) -> str:
     for i, name in enumerate(("th5", "th6")):
         lines.append(row(f"equations: residual sway {name} [deg]", e["quintic"][i], e["dp"][i],
                           True, width=40))
+    if "controller" in s:
+        c = s["controller"]
+        est = (f", payload estimate {c['payload_estimate_kg']:.0f} kg"
+               if "payload_estimate_kg" in c else "")
+        lines.append(f"controller: {c['kind']} on sway sensed at {c['rate_hz']:g} Hz, "
+                     f"{c['sensor_noise_deg']:g} deg noise, {c['latency_ticks']} tick(s) "
+                     f"late{est}")
+    if "shaper" in s:
+        b = s["shaper"]
+        lines.append(row(f"{b['kind'].upper()} shaper (tf {b['tf_s']:.2f} s): residual [deg]",
+                         r["quintic"][0], b["residual_sway_deg"][0], True, width=40))
     lines.append(
         f"time: plan {s['plan_seconds']:.4f} s (jitted), simulate {s['simulate_seconds']:.2f} s "
         "(both plans, command design included)"

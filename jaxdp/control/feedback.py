@@ -135,29 +135,33 @@ def open_loop(plan_us: Float[ArrayLike, "N 4"], grid: LoopGrid) -> Controller:
 def feedback(plan_us: Float[ArrayLike, "N 4"], gains: Float[ArrayLike, "N 4 12"],
              plan_params: CraneParams, grid: LoopGrid, compensate: bool = True) -> Controller:
     """TV-LQR sway feedback along a plan (the module docstring): u = u_k + K_k (x_hat - x_bar),
-    held over each tick, with x_hat the delayed sample predicted forward to now through the
-    model under the inputs applied since (`compensate`, static) or the delayed sample itself."""
+    held over each tick. x_hat's sway is the delayed sample predicted forward to now through
+    the model under the inputs applied since (`compensate`, static) or the delayed sample
+    itself; its joints are the command's own (the controller integrates what it sends, so a
+    servo's lag is a disturbance the sway shows, not a joint error to chase)."""
     plan_us = jnp.asarray(plan_us)
     K = jnp.asarray(gains, plan_us.dtype)
     N = plan_us.shape[0]
     h = grid.tf / N
     dt, sub, L = grid.dt, grid.substeps, grid.latency
+    roll = lambda x, us: jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, plan_params), None),
+                                      x, us)[0]
 
     def init(x0):
-        # The reference x_bar at the ticks is rolled out alongside (the plan's own model), and
-        # the inputs of the last L ticks kept for the predictor.
-        return x0, jnp.zeros((L * sub, 4), plan_us.dtype)
+        # The reference x_bar and the command's own state at the ticks are rolled out
+        # alongside, and the inputs of the last L ticks kept for the predictor.
+        return x0, x0, jnp.zeros((L * sub, 4), plan_us.dtype)
 
     def tick(ctrl, sample, i):
-        x_bar, applied = ctrl
+        x_bar, x_cmd, applied = ctrl
         x_hat = predict_forward(sample, applied, dt, plan_params) if compensate else sample
+        x_hat = x_hat.at[state.JOINTS].set(x_cmd[state.JOINTS]).at[state.JOINT_RATES].set(
+            x_cmd[state.JOINT_RATES])
         k = jnp.clip(jnp.floor(grid.tick_time(i) / h).astype(jnp.int32), 0, N - 1)
         u_ff = plan_inputs_on_grid(plan_us, grid.tf, grid.step_times(i), dt)
         u = grid.until_tf(i, u_ff + (K[k] @ (x_hat - x_bar))[None])
-        x_bar = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, plan_params), None), x_bar,
-                             u_ff)[0]
         applied = jnp.concatenate([applied, u], axis=0)[u.shape[0]:]
-        return (x_bar, applied), u, ()
+        return (roll(x_bar, u_ff), roll(x_cmd, u), applied), u, ()
 
     return Controller(init, tick)
 

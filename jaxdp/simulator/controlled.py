@@ -15,6 +15,14 @@ and servo gains) at the physics timestep. At tick i (t_i = i / rate):
    (`mode="linear"` of `jaxdp.simulator.command`), with gravity feed-forward at the sample
    poses interpolated the same way: tau = kp (q_cmd - q) + kv (qd_cmd - qd) + tau_ff.
 
+With ``command="servo-aware"`` (the default) each sample is corrected online as
+`jaxdp.simulator.feedforward` corrects a whole plan offline: the joint forces the intended
+motion needs, by inverse dynamics on the controller's model of the machine (the plan's
+payload: the controller is not told the load) with the grapple at its last measured sway,
+less the gravity feed-forward, give D(t) at the tick's ends, and the first-order filter
+kv r' + kp r = D (D linear over the tick, integrated exactly per physics step) the offset r
+added to the command: q_cmd = q* + r. ``command="plain"`` sends the intended motion as it is.
+
 What the servos do not track (their lag at 2-8 Hz bandwidth, the payload they were not told)
 is what the controller has to see in the sway. The residual sway is max |th5|, |th6| over
 every physics step from tf on; a case whose MuJoCo time stops advancing (a silent reset) or
@@ -31,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import validation
 from ..control.kinds import ControllerSpec
 from ..control.loop import LoopGrid, Sensor, loop_grid
 from ..metrics import HOLD_TIME
@@ -38,10 +47,41 @@ from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
 from ..model.params import CraneParams
 from .execute import case_model
-from .model import import_mujoco, qpos_qvel_to_state, state_to_qpos_qvel
+from .model import crane_addresses, import_mujoco, qpos_qvel_to_state, state_to_qpos_qvel
 from .servo import gravity_load, servo_ctrl
 
-__all__ = ["ControlCases", "ControlledExecution", "execute_controller"]
+__all__ = ["COMMANDS", "ControlCases", "ControlledExecution", "execute_controller"]
+
+#: How a controller's intended joint motion becomes servo commands (the module docstring).
+COMMANDS = ("servo-aware", "plain")
+
+# (q, qd, th5, th5', th6, th6') -> the state's order (eq. 23)
+_ORDER = np.argsort(np.concatenate([state.JOINTS, state.JOINT_RATES, state.SWAY]))
+
+
+class _ServoDemand:
+    """tau*(x, u) - tau_gravity(q): the joint forces beyond the gravity feed-forward that the
+    motion (joints at u, the grapple as MuJoCo's model swings it) needs, by inverse dynamics
+    (as `jaxdp.simulator.feedforward.servo_aware_samples`)."""
+
+    def __init__(self, model):
+        from .prescribed import _PassiveDynamics
+
+        self.mujoco = import_mujoco()
+        self.passive = _PassiveDynamics(model)
+        self.data = self.mujoco.MjData(model)
+        self.dofs = crane_addresses(model)[1]
+
+    def __call__(self, model, x, u):
+        f, d = self.passive, self.data
+        qpos, qvel = state_to_qpos_qvel(model, x)
+        sway = np.concatenate([qpos[f.pas_qpos], qvel[f.pas_dof]])
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        d.qacc[:] = 0.0
+        d.qacc[self.dofs] = u
+        d.qacc[f.pas_dof] = f(state.joints(x), state.joint_rates(x), u, sway)[2:]
+        self.mujoco.mj_inverse(model, d)
+        return d.qfrc_inverse[self.dofs].copy()
 
 
 class ControlCases(NamedTuple):
@@ -95,6 +135,7 @@ def execute_controller(
     sensor: Sensor = Sensor(),
     hold_time: float = HOLD_TIME,
     record_every: int = 10,
+    command: str = "servo-aware",
     progress=None,
 ) -> ControlledExecution:
     """Run `spec`'s controller on every case in C MuJoCo (see the module docstring).
@@ -107,6 +148,7 @@ def execute_controller(
       sensor: sampling, noise, latency.
       hold_time: simulated time after the longest tf [s].
       record_every: keep every n-th physics step's state.
+      command: "servo-aware" (default) or "plain" (the module docstring).
       progress: None, or a callable (ticks done, ticks) called every second of simulated time.
 
     Returns:
@@ -115,6 +157,7 @@ def execute_controller(
     mujoco = import_mujoco()
     from mujoco import rollout
 
+    validation.choice("command", command, COMMANDS)
     sensor = Sensor(*sensor).validate()
     dtype = jnp.asarray(cases.plan_us).dtype
     B = int(np.shape(cases.payload_mass)[0])
@@ -161,6 +204,15 @@ def execute_controller(
     qd_c = x0[:, state.JOINT_RATES].copy()
     tau = np.stack([gravity_load(mb, q)[0] for mb, q in zip(models, q_c)])
     commands = [np.concatenate([q_c, qd_c], axis=1)]
+    aware = command == "servo-aware"
+    r = np.zeros((B, 4))
+    if aware:  # the controller's model: the plan's payload and damping, each case's gains
+        own = [case_model(model, float(cases.plan_params.m), float(cases.plan_params.b5),
+                          float(cases.plan_params.b6), kp_b, kv_b)
+               for kp_b, kv_b in zip(np.asarray(cases.kp), np.asarray(cases.kv))]
+        needs = _ServoDemand(own[0])
+        demand = np.stack([needs(mb, x, np.zeros(4)) - gravity_load(mb, x[state.JOINTS])[0]
+                           for mb, x in zip(own, x0)])
     x_now = x0.copy()
     samples = [x_now + noise[:, 0]] * (L + 1)
     step_count = 0
@@ -180,13 +232,27 @@ def execute_controller(
             qd_next += dt * u[:, k]
         qd_next[(i + 1) * tick_s >= tf - 1e-9] = 0.0  # from tf on the command holds its pose
         tau_next = np.stack([gravity_load(mb, q)[0] for mb, q in zip(models, q_next)])
+        offset = offset_next = r
+        if aware:  # D at the tick's end, with the last measured sway; r through the filter
+            sway = np.asarray(samples[0])  # what the controller has: the delayed sample
+            demand_next = np.stack([
+                needs(own[b], np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER],
+                      u[b, -1]) - gravity_load(own[b], q_next[b])[0] for b in range(B)])
+            r_next = r.copy()
+            n_phys = max(1, round(tick_s / ts))
+            decay = np.exp(-kp / kv * tick_s / n_phys)
+            for k in range(n_phys):
+                d_k = demand + (k + 0.5) / n_phys * (demand_next - demand)
+                r_next = r_next * decay + d_k / kp * (1.0 - decay)
+            offset_next = r_next
         # the physics steps of this tick, each applying the command at its start time
         t0, t1 = i * tick_s, (i + 1) * tick_s
         steps = math.ceil(t1 / ts - 1e-9) - step_count
         t = (step_count + np.arange(steps)) * ts
         a = ((t - t0) / tick_s)[None, :, None]
-        q_cmd = q_c[:, None] + a * (q_next - q_c)[:, None]
-        qd_cmd = np.broadcast_to(((q_next - q_c) / tick_s)[:, None], q_cmd.shape)
+        start, end = q_c + offset, q_next + offset_next
+        q_cmd = start[:, None] + a * (end - start)[:, None]
+        qd_cmd = np.broadcast_to(((end - start) / tick_s)[:, None], q_cmd.shape)
         ff = tau[:, None] + a * (tau_next - tau)[:, None]
         ctrls = servo_ctrl(q_cmd, qd_cmd, ff, kp[:, None], kv[:, None])
         out, _ = rollout.rollout(models, datas, full, ctrls)
@@ -204,7 +270,9 @@ def execute_controller(
             rec_t.append(t_steps[keep])
         x_now = x_steps[:, -1]
         q_c, qd_c, tau = q_next, qd_next, tau_next
-        commands.append(np.concatenate([q_c, qd_c], axis=1))
+        if aware:
+            r, demand = offset_next, demand_next
+        commands.append(np.concatenate([q_c + offset_next, qd_c], axis=1))
         if progress is not None and (i + 1) % int(sensor.rate_hz) == 0:
             progress(i + 1, ticks)
     info = jax.tree.map(lambda *leaves: np.stack([np.asarray(v) for v in leaves], axis=1),
