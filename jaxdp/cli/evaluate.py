@@ -13,9 +13,9 @@ import os
 import time
 
 from .. import units
+from ..control.kinds import CONTROLLERS
 from ..metrics import HOLD_TIME
 from ..model import state
-from ..control.kinds import CONTROLLERS
 from ..simulator.model import INSTALL_HINT
 from ..validation import SettingError
 from . import args as cli_args
