@@ -7,7 +7,7 @@ import pytest
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.py"))
 # Figures each notebook draws (the executed notebook must hold them as PNG images, not the
 # text repr of a Figure); the simulator's figures need MuJoCo.
-FIGURES = {"quickstart": 2, "sweep_explore": 2, "tf_search": 3}
+FIGURES = {"quickstart": 2, "sweep_explore": 2, "tf_search": 3, "closed_loop": 2}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -21,6 +21,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXDP_TF_STEPS", "60")  # tf_search: a coarse planner, grid and batch
     monkeypatch.setenv("JAXDP_TF_GRID", "24")
     monkeypatch.setenv("JAXDP_TF_N", "1")  # (the batch search reuses the compiled one)
+    monkeypatch.setenv("JAXDP_LOOP_STEPS", "100")  # closed_loop: coarser plans
     nb = jupytext.read(path)
     resources = {"metadata": {"path": str(tmp_path)}}
     nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources=resources).execute()

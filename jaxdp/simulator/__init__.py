@@ -12,6 +12,8 @@ machine's inverse dynamics) or ILC; closes the execution gap.
 `execute`: many servo executions at once (initial sway, commands, gains, payload, damping) in
 C MuJoCo (`mujoco.rollout`, the CPU) or MJX (vmapped, a GPU).
 `evaluate`: a maneuver's plans executed and their residual sway measured (`jaxdp evaluate`).
+`controlled`: controllers (`jaxdp.control`: open loop, feedback, replanning) run at 60 Hz on
+the sway sensed in C MuJoCo, through the servos (`jaxdp evaluate --controller`).
 
 Importing this package does not import mujoco (nor mujoco.mjx); the functions do.
 """
@@ -21,6 +23,9 @@ from .command import CommandedTrajectory as CommandedTrajectory
 from .command import command_at as command_at
 from .command import joint_trajectory as joint_trajectory
 from .command import resample as resample
+from .controlled import ControlCases as ControlCases
+from .controlled import ControlledExecution as ControlledExecution
+from .controlled import execute_controller as execute_controller
 from .evaluate import SimulatedPlans as SimulatedPlans
 from .evaluate import evaluate_plans as evaluate_plans
 from .execute import SIMULATORS as SIMULATORS
