@@ -38,7 +38,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxdp
-from jaxdp.control import (Sensor, controller_spec, grid_of, loop_grid, run_controller)
+from jaxdp.control import Sensor, controller_spec, grid_of, loop_grid, run_controller
 from jaxdp.planning import shaping
 
 N = int(os.environ.get("JAXDP_LOOP_STEPS", "350"))  # the tests use fewer steps
