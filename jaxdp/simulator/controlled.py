@@ -202,7 +202,7 @@ def execute_controller(
     kp, kv = np.asarray(cases.kp, float), np.asarray(cases.kv, float)
     q_c = x0[:, state.JOINTS].copy()
     qd_c = x0[:, state.JOINT_RATES].copy()
-    tau = np.stack([gravity_load(mb, q)[0] for mb, q in zip(models, q_c)])
+    tau = np.stack([gravity_load(mb, q, scratch)[0] for mb, q in zip(models, q_c)])
     commands = [np.concatenate([q_c, qd_c], axis=1)]
     aware = command == "servo-aware"
     r = np.zeros((B, 4))
@@ -211,7 +211,8 @@ def execute_controller(
                           float(cases.plan_params.b6), kp_b, kv_b)
                for kp_b, kv_b in zip(np.asarray(cases.kp), np.asarray(cases.kv))]
         needs = _ServoDemand(own[0])
-        demand = np.stack([needs(mb, x, np.zeros(4)) - gravity_load(mb, x[state.JOINTS])[0]
+        demand = np.stack([needs(mb, x, np.zeros(4))
+                           - gravity_load(mb, x[state.JOINTS], scratch)[0]
                            for mb, x in zip(own, x0)])
     x_now = x0.copy()
     samples = [x_now + noise[:, 0]] * (L + 1)
@@ -231,13 +232,13 @@ def execute_controller(
             q_next += dt * qd_next + 0.5 * dt**2 * u[:, k]
             qd_next += dt * u[:, k]
         qd_next[(i + 1) * tick_s >= tf - 1e-9] = 0.0  # from tf on the command holds its pose
-        tau_next = np.stack([gravity_load(mb, q)[0] for mb, q in zip(models, q_next)])
+        tau_next = np.stack([gravity_load(mb, q, scratch)[0] for mb, q in zip(models, q_next)])
         offset = offset_next = r
         if aware:  # D at the tick's end, with the last measured sway; r through the filter
             sway = np.asarray(samples[0])  # what the controller has: the delayed sample
             demand_next = np.stack([
                 needs(own[b], np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER],
-                      u[b, -1]) - gravity_load(own[b], q_next[b])[0] for b in range(B)])
+                      u[b, -1]) - gravity_load(own[b], q_next[b], scratch)[0] for b in range(B)])
             r_next = r.copy()
             n_phys = max(1, round(tick_s / ts))
             decay = np.exp(-kp / kv * tick_s / n_phys)

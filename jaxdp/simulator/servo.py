@@ -159,12 +159,13 @@ def set_servo_gains(model, kp, kv):
     return model
 
 
-def gravity_load(model, q):
-    """Static generalized force on the crane joints at poses q (n, 4), grapple hanging straight."""
+def gravity_load(model, q, data=None):
+    """Static generalized force on the crane joints at poses q (n, 4), grapple hanging straight
+    (`data`: an `MjData` of the model's size to use as scratch, default a new one)."""
     mujoco = import_mujoco()
 
     q = np.atleast_2d(np.asarray(q, float))
-    data = mujoco.MjData(model)
+    data = mujoco.MjData(model) if data is None else data
     _, dofs = crane_addresses(model)
     out = np.empty_like(q)
     zero = np.zeros(4)
