@@ -44,13 +44,19 @@ def test_the_open_loop_controller_is_the_servo_execution(setup):
     model, plan, q_us, kp, kv = setup
     quiet = Sensor(noise_deg=0.0, noise_rate_deg_s=0.0)
     run = execute_controller(model, controller_spec("open-loop", quiet),
-                             _cases([q_us, plan.us], [495.0, 495.0], kp, kv), quiet, HOLD)
+                             _cases([q_us, plan.us], [495.0, 495.0], kp, kv), quiet, HOLD,
+                             command="plain")
     ref = evaluate_plans({"quintic": q_us, "dp": plan.us}, B, P, command="plain", hold=HOLD)
     assert not run.diverged.any()
     # the same commands and sway, up to the float rounding of two ways to integrate the plan
     np.testing.assert_allclose(run.command[:, :, :4], ref.samples_q, atol=1e-6)
     np.testing.assert_allclose(run.command[:, :, 4:], ref.samples_qd, atol=1e-6)
     np.testing.assert_allclose(run.residual_sway, ref.residual_sway, rtol=1e-4)
+    # corrected online through the servo, the DP plan leaves far less (the servo's lag is what
+    # the plain command leaves in the sway; here 0.4 % of the quintic against 4 %)
+    aware = execute_controller(model, controller_spec("open-loop", quiet),
+                               _cases([plan.us], [495.0], kp, kv), quiet, HOLD)
+    assert aware.residual_sway.max() < 0.3 * run.residual_sway[1].max()
     goal = np.asarray(goal_state(B))[[0, 2, 4, 6]]
     np.testing.assert_allclose(run.command[:, -1, :4], np.stack([goal, goal]), atol=1e-6)
 
