@@ -19,11 +19,11 @@ only what the end state will show, which a loop with noise and delay does poorly
 crane holds still (u = 0) and the sway decays on its own.
 
 The loop (`run_closed_loop`) is simulated on a fine grid: `substeps` RK4 steps a sensor tick
-(1/60 s), the plan's held input read at each step's time. At every tick the sensor samples the
-true sway (Gaussian noise), the joints are read exactly (the crane's own encoders), and the
-controller uses the sample from `latency` ticks before. With `compensate` the delayed sample is
-predicted forward to now through the nominal model under the inputs applied since (a Smith
-predictor); the correction is held until the next tick.
+(1/60 s), each applying the plan's held inputs averaged over it. At every tick the sensor
+samples the true sway (Gaussian noise), the joints are read exactly (the crane's own
+encoders), and the controller uses the sample from `latency` ticks before. With `compensate`
+the delayed sample is predicted forward to now through the nominal model under the inputs
+applied since (a Smith predictor); the correction is held until the next tick.
 
 Everything is a pure function of arrays (`jax.jit`, `jax.vmap` over keys, payloads or
 maneuvers).
@@ -33,12 +33,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
-from ..integrate import rk4_step
 from ..model import state
 from ..model.maneuvers import Maneuver
 from ..model.params import CraneParams
@@ -144,8 +142,7 @@ def feedback(plan_us: Float[ArrayLike, "N 4"], gains: Float[ArrayLike, "N 4 12"]
     N = plan_us.shape[0]
     h = grid.tf / N
     dt, sub, L = grid.dt, grid.substeps, grid.latency
-    roll = lambda x, us: jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, plan_params), None),
-                                      x, us)[0]
+    roll = lambda x, us: predict_forward(x, us, dt, plan_params)
 
     def init(x0):
         # The reference x_bar and the command's own state at the ticks are rolled out

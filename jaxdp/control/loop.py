@@ -173,8 +173,9 @@ def plan_inputs_on_grid(us: Float[Array, "N 4"], tf, t: Float[Array, " T"],
 
 def predict_forward(sample: Float[Array, " 12"], applied: Float[Array, "L 4"], dt,
                     params: CraneParams) -> Float[Array, " 12"]:
-    """A delayed sample carried to now through the model under the inputs applied since (a
-    Smith predictor); `applied` may be empty."""
+    """A state carried through the model under held fine-step inputs: a delayed sample to now
+    under the inputs applied since (a Smith predictor), or an estimate through a tick;
+    `applied` may be empty."""
     if applied.shape[0] == 0:
         return sample
     return jax.lax.scan(lambda z, u: (rk4_step(z, u, dt, params), None), sample, applied)[0]

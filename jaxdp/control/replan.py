@@ -36,7 +36,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import validation
-from ..integrate import rk4_step
 from ..model import state
 from ..model.maneuvers import Maneuver, goal_state
 from ..model.params import CraneParams
@@ -44,7 +43,7 @@ from ..planning import models
 from ..planning.nominal import quintic_inputs
 from ..planning.planner import PlannerConfig, _optimize
 from .estimate import EstimatorConfig, payload_estimator
-from .loop import Controller, LoopGrid, Sensor, held_mean
+from .loop import Controller, LoopGrid, Sensor, held_mean, predict_forward
 
 __all__ = ["ReplanConfig", "Replan", "replan_tick", "resample_inputs", "replanning"]
 
@@ -200,7 +199,7 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
         current = jax.lax.cond(replan, solve, lambda c: c, current)
         u = grid.until_tf(i, held_mean(current.us, current.start, current.h,
                                        grid.step_times(i), dt))
-        x_obs = jax.lax.scan(lambda z, u_: (rk4_step(z, u_, dt, params), None), x_hat, u)[0]
+        x_obs = predict_forward(x_hat, u, dt, params)
         past = jnp.concatenate([past[1:], x_obs[None]], axis=0)
         info = {"mass": est.mass if config.estimate else jnp.asarray(plan_params.m, dtype),
                 "replanned": replan, "iterations": jnp.where(replan, current.iterations, 0)}

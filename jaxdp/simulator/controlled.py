@@ -41,14 +41,15 @@ import numpy as np
 
 from .. import validation
 from ..control.kinds import ControllerSpec
-from ..control.loop import LoopGrid, Sensor, loop_grid
+from ..control.loop import Sensor, grid_of, loop_grid
 from ..metrics import HOLD_TIME
 from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
 from ..model.params import CraneParams
 from .execute import case_model
-from .model import crane_addresses, import_mujoco, qpos_qvel_to_state, state_to_qpos_qvel
-from .servo import gravity_load, servo_ctrl
+from .feedforward import JointForces
+from .model import import_mujoco, qpos_qvel_to_state
+from .servo import gravity_load, physics_states, servo_ctrl
 
 __all__ = ["COMMANDS", "ControlCases", "ControlledExecution", "execute_controller"]
 
@@ -57,31 +58,6 @@ COMMANDS = ("servo-aware", "plain")
 
 # (q, qd, th5, th5', th6, th6') -> the state's order (eq. 23)
 _ORDER = np.argsort(np.concatenate([state.JOINTS, state.JOINT_RATES, state.SWAY]))
-
-
-class _ServoDemand:
-    """tau*(x, u) - tau_gravity(q): the joint forces beyond the gravity feed-forward that the
-    motion (joints at u, the grapple as MuJoCo's model swings it) needs, by inverse dynamics
-    (as `jaxdp.simulator.feedforward.servo_aware_samples`)."""
-
-    def __init__(self, model):
-        from .prescribed import _PassiveDynamics
-
-        self.mujoco = import_mujoco()
-        self.passive = _PassiveDynamics(model)
-        self.data = self.mujoco.MjData(model)
-        self.dofs = crane_addresses(model)[1]
-
-    def __call__(self, model, x, u):
-        f, d = self.passive, self.data
-        qpos, qvel = state_to_qpos_qvel(model, x)
-        sway = np.concatenate([qpos[f.pas_qpos], qvel[f.pas_dof]])
-        d.qpos[:], d.qvel[:] = qpos, qvel
-        d.qacc[:] = 0.0
-        d.qacc[self.dofs] = u
-        d.qacc[f.pas_dof] = f(state.joints(x), state.joint_rates(x), u, sway)[2:]
-        self.mujoco.mj_inverse(model, d)
-        return d.qfrc_inverse[self.dofs].copy()
 
 
 class ControlCases(NamedTuple):
@@ -168,8 +144,7 @@ def execute_controller(
     L = sensor.latency
 
     def grid_of_case(m):
-        return LoopGrid(jnp.asarray(m.tf, dtype), jnp.asarray(tick_s / substeps, dtype),
-                        substeps, L)
+        return grid_of(m, sensor, substeps, dtype)
 
     def prepare(m, us):
         return spec.prepare(m, us, cases.plan_params)
@@ -186,16 +161,8 @@ def execute_controller(
 
     models = [case_model(model, cases.payload_mass[b], cases.b5[b], cases.b6[b],
                          np.asarray(cases.kp[b]), np.asarray(cases.kv[b])) for b in range(B)]
-    spec_state = mujoco.mjtState.mjSTATE_FULLPHYSICS
     scratch = mujoco.MjData(models[0])
-    full = []
-    for mb, x in zip(models, x0):
-        scratch.qpos[:], scratch.qvel[:] = state_to_qpos_qvel(mb, x)
-        scratch.time = 0.0
-        buf = np.empty(mujoco.mj_stateSize(mb, spec_state))
-        mujoco.mj_getState(mb, scratch, buf, spec_state)
-        full.append(buf)
-    full = np.stack(full)
+    full = physics_states(models, x0)
     nq, nv = models[0].nq, models[0].nv
     datas = [mujoco.MjData(models[0]) for _ in range(min(B, os.cpu_count() or 1))]
 
@@ -206,14 +173,14 @@ def execute_controller(
     commands = [np.concatenate([q_c, qd_c], axis=1)]
     aware = command == "servo-aware"
     r = np.zeros((B, 4))
-    if aware:  # the controller's model: the plan's payload and damping, each case's gains
-        own = [case_model(model, float(cases.plan_params.m), float(cases.plan_params.b5),
-                          float(cases.plan_params.b6), kp_b, kv_b)
-               for kp_b, kv_b in zip(np.asarray(cases.kp), np.asarray(cases.kv))]
-        needs = _ServoDemand(own[0])
-        demand = np.stack([needs(mb, x, np.zeros(4))
-                           - gravity_load(mb, x[state.JOINTS], scratch)[0]
-                           for mb, x in zip(own, x0)])
+    if aware:
+        # The controller's model: the plan's payload and damping (the servo gains do not enter
+        # inverse dynamics or the gravity load, so one model serves every case).
+        own = case_model(model, float(cases.plan_params.m), float(cases.plan_params.b5),
+                         float(cases.plan_params.b6), kp[0], kv[0])
+        needs = JointForces(own)
+        demand = np.stack([needs(x, np.zeros(4)) - gravity_load(own, x[state.JOINTS], scratch)[0]
+                           for x in x0])
     x_now = x0.copy()
     samples = [x_now + noise[:, 0]] * (L + 1)
     step_count = 0
@@ -237,8 +204,8 @@ def execute_controller(
         if aware:  # D at the tick's end, with the last measured sway; r through the filter
             sway = np.asarray(samples[0])  # what the controller has: the delayed sample
             demand_next = np.stack([
-                needs(own[b], np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER],
-                      u[b, -1]) - gravity_load(own[b], q_next[b], scratch)[0] for b in range(B)])
+                needs(np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER], u[b, -1])
+                - gravity_load(own, q_next[b], scratch)[0] for b in range(B)])
             r_next = r.copy()
             n_phys = max(1, round(tick_s / ts))
             decay = np.exp(-kp / kv * tick_s / n_phys)

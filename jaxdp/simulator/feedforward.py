@@ -82,6 +82,31 @@ def _plan_inputs(us, maneuver: Maneuver, duration):
     return us, tf, float(duration)
 
 
+class JointForces:
+    """tau*(x, u): the forces on the crane joints that make them move at accelerations u from
+    state x, the grapple swinging as MuJoCo's model says under those prescribed joints (its
+    accelerations from `_PassiveDynamics`), by inverse dynamics on `model`."""
+
+    def __init__(self, model):
+        self.mujoco = import_mujoco()
+        self.model = model
+        self.passive = _PassiveDynamics(model)
+        self.data = self.mujoco.MjData(model)
+        self.data.ctrl[:] = 0.0
+        self.dofs = crane_addresses(model)[1]
+
+    def __call__(self, x, u):
+        f, d = self.passive, self.data
+        qpos, qvel = state_to_qpos_qvel(self.model, x)
+        sway = np.concatenate([qpos[f.pas_qpos], qvel[f.pas_dof]])
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        d.qacc[:] = 0.0
+        d.qacc[self.dofs] = u
+        d.qacc[f.pas_dof] = f(state.joints(x), state.joint_rates(x), u, sway)[2:]
+        self.mujoco.mj_inverse(self.model, d)
+        return d.qfrc_inverse[self.dofs].copy()
+
+
 def servo_aware_samples(
     model,
     us,
@@ -111,29 +136,14 @@ def servo_aware_samples(
     Returns:
       `CommandedTrajectory` of the corrected samples (positions and rates).
     """
-    mujoco = import_mujoco()
-
     us, tf, duration = _plan_inputs(us, maneuver, duration)
     x0 = np.asarray(x0, float)
     n = us.shape[0]
     h = tf / n
     hold = max(0, math.ceil((duration - tf) / h - 1e-9)) + 1
     pres = simulate_prescribed(model, x0, us, h, substeps=substeps, hold_steps=hold)
-    f = _PassiveDynamics(model)
-    data = mujoco.MjData(model)
-    data.ctrl[:] = 0.0
-    _, dofs = crane_addresses(model)
+    joint_forces = JointForces(model)
     u_all = np.concatenate([us, np.zeros((hold, 4))])  # u_k over [t_k, t_k+1), k < N + hold
-
-    def joint_forces(x, u):
-        qpos, qvel = state_to_qpos_qvel(model, x)
-        s = np.concatenate([qpos[f.pas_qpos], qvel[f.pas_dof]])
-        data.qpos[:], data.qvel[:] = qpos, qvel
-        data.qacc[:] = 0.0
-        data.qacc[dofs] = u
-        data.qacc[f.pas_dof] = f(state.joints(x), state.joint_rates(x), u, s)[2:]
-        mujoco.mj_inverse(model, data)
-        return data.qfrc_inverse[dofs].copy()
 
     # tau* jumps with u_k at the grid times: take both ends of each step, linear in between.
     steps = len(u_all)

@@ -57,6 +57,7 @@ __all__ = [
     "set_servo_gains",
     "gravity_load",
     "servo_ctrl",
+    "physics_states",
     "rollout_states",
     "simulate_servo",
 ]
@@ -184,6 +185,23 @@ def servo_ctrl(q_cmd, qd_cmd, tau_ff, kp, kv):
     return q_cmd + (kv / kp) * qd_cmd + tau_ff / kp
 
 
+def physics_states(models, x0s):
+    """MuJoCo's full physics states (B, mj_stateSize) at t = 0 of states x0s (B, 12), one model
+    per case: what `mujoco.rollout` starts from."""
+    mujoco = import_mujoco()
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    data = mujoco.MjData(models[0])
+    out = []
+    for m_i, x0 in zip(models, x0s):
+        data.qpos[:], data.qvel[:] = state_to_qpos_qvel(m_i, x0)
+        data.time = 0.0
+        buf = np.empty(mujoco.mj_stateSize(m_i, spec))
+        mujoco.mj_getState(m_i, data, buf, spec)
+        out.append(buf)
+    return np.stack(out)
+
+
 def rollout_states(models, x0s, ctrls, nthread: int | None = None):
     """Step MuJoCo (C, `mujoco.rollout`, threaded) under open-loop controls; states in jaxdp's form.
 
@@ -216,22 +234,14 @@ def rollout_states(models, x0s, ctrls, nthread: int | None = None):
     if len(models) != batch:
         raise ValueError(f"models must be one model or {batch}, got {len(models)}")
     model = models[0]
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    data = mujoco.MjData(model)
-    states0 = []
-    for m_i, x0 in zip(models, x0s):
-        data.qpos[:], data.qvel[:] = state_to_qpos_qvel(m_i, x0)
-        data.time = 0.0
-        state = np.empty(mujoco.mj_stateSize(m_i, spec))
-        mujoco.mj_getState(m_i, data, state, spec)
-        states0.append(state)
+    states0 = physics_states(models, x0s)
     nthread = nthread or min(batch, os.cpu_count() or 1)
     datas = [mujoco.MjData(model) for _ in range(nthread)]
-    state, _ = rollout.rollout(models, datas, np.stack(states0), ctrls)
+    state, _ = rollout.rollout(models, datas, states0, ctrls)
     # FULLPHYSICS layout: time, qpos, qvel, act, ...
     nq, nv = model.nq, model.nv
     t = np.concatenate([np.zeros((batch, 1)), state[:, :, 0]], axis=1)
-    s0 = np.stack(states0)[:, None]
+    s0 = states0[:, None]
     qpos = np.concatenate([s0[:, :, 1 : 1 + nq], state[:, :, 1 : 1 + nq]], axis=1)
     qvel = np.concatenate([s0[:, :, 1 + nq : 1 + nq + nv], state[:, :, 1 + nq : 1 + nq + nv]],
                           axis=1)
