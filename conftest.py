@@ -8,12 +8,19 @@ when it is first imported, after this file has run.
 """
 
 import os
+import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# The command line's persistent compilation cache stays off in tests (they would fill the
-# user's cache folder); tests/test_cli.py tests it in a folder of its own.
-os.environ.setdefault("JAXDP_NO_COMPILE_CACHE", "1")
+# One persistent compilation cache for the whole run, shared by the xdist workers, the docstring
+# examples and the command lines and notebooks the tests start as subprocesses (they would
+# otherwise compile the same planner again and again); never the user's cache folder.
+# tests/test_cli.py tests the command line's own cache in a folder of its own.
+TEST_COMPILE_CACHE = os.environ.setdefault(
+    "JAXDP_CACHE_DIR",
+    os.path.join(tempfile.gettempdir(), f"jaxdp-test-compile-cache-{os.getuid()}"))
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", TEST_COMPILE_CACHE)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
 import jax  # noqa: E402
 

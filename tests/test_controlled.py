@@ -86,3 +86,21 @@ def test_an_unknown_controller_is_named():
     with pytest.raises(jaxdp.SettingError) as e:
         controller_spec("pid")
     assert e.value.name == "controller"
+
+
+def test_mjx_runs_the_same_loop_as_c_mujoco(setup):
+    # The whole closed loop in MJX (one scan over the ticks, vmapped) against the C loop: the
+    # plan at 495 and 1500 kg with 0.1 deg of noise, corrected online through the servo (the
+    # inverse dynamics and gravity loads in MJX): the same commands, states and residual sway.
+    model, plan, _, kp, kv = setup
+    spec = controller_spec("open-loop")
+    cases = _cases([plan.us, plan.us], [495.0, 1500.0], kp, kv)
+    hold = 0.5
+    ref = execute_controller(model, spec, cases, Sensor(), hold, record_every=1)
+    run = execute_controller(model, spec, cases, Sensor(), hold, sim="mjx")
+    assert not run.diverged.any() and not ref.diverged.any()
+    np.testing.assert_allclose(run.command, ref.command, atol=1e-10)
+    steps = np.round(run.t / model.opt.timestep).astype(int)
+    np.testing.assert_allclose(run.x, ref.x[:, steps], atol=1e-10)
+    np.testing.assert_allclose(run.residual_sway, ref.residual_sway, rtol=1e-8)
+    assert run.residual_sway[1].max() > 10 * run.residual_sway[0].max()  # a payload it feels

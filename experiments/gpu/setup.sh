@@ -6,8 +6,9 @@
 #   P="--no-deps --only-binary=:all: --python-version 3.12 --implementation cp
 #      --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64
 #      --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64"
-#   pip download $P -d .whl mujoco==4.0.1 mujoco-core==4.0.1 mujoco-mjx==3.17.0 glfw pyopengl \
-#       trimesh diffilqrax==1.0.0 jaxopt
+#   pip download $P -d .whl mujoco==4.1.0 mujoco-core==4.1.0 mujoco-mjx==4.1.0 glfw pyopengl \
+#       trimesh jaxtyping wadler_lindig platformdirs beartype  # (+ diffilqrax==1.0.0 jaxopt for
+#       its comparison); the tree that travels is at most 64 MiB: leave out what the image has
 #   pip download $P -d .whl/opt optax chex tqdm etils absl-py toolz matplotlib contourpy cycler \
 #       fonttools kiwisolver pyparsing python-dateutil six pillow packaging
 # It installs .whl/*.whl into /tmp/site, and .whl/opt/ ones only where the image lacks them.

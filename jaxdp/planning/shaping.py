@@ -79,6 +79,14 @@ class Shaper(NamedTuple):
         return float(np.max(self.times))
 
 
+@jax.jit
+def _sway_block(q, params):
+    """The sway block of df/dx at rest at joints q (one compiled program for every pose)."""
+    zero = jnp.zeros(4, q.dtype)
+    fx = jax.jacfwd(dynamics)(state.make_state(q, zero, zero), zero, params)
+    return fx[jnp.asarray(state.SWAY)][:, jnp.asarray(state.SWAY)]
+
+
 def sway_modes(qf, params: CraneParams = CraneParams()) -> tuple[Mode, ...]:
     """The grapple's two sway modes with the crane at rest at joints `qf` (4,), lowest first.
 
@@ -86,11 +94,7 @@ def sway_modes(qf, params: CraneParams = CraneParams()) -> tuple[Mode, ...]:
     sway), u = 0: lambda = -z w +- i w sqrt(1 - z^2), so w = |lambda| and z = -Re(lambda) / w.
     Concrete values (NumPy); `params.m` is the payload designed for.
     """
-    q = jnp.asarray(np.asarray(qf, float))
-    zero = jnp.zeros(4, q.dtype)
-    x = state.make_state(q, zero, zero)
-    fx = jax.jacfwd(dynamics)(x, zero, params)
-    block = np.asarray(fx)[np.ix_(state.SWAY, state.SWAY)]
+    block = np.asarray(_sway_block(jnp.asarray(np.asarray(qf, float)), params))
     eig = np.linalg.eigvals(block)
     upper = sorted((v for v in eig if v.imag > 0), key=abs)
     if len(upper) != 2:

@@ -11,9 +11,11 @@ hold or linear interpolation, the command CSV.
 machine's inverse dynamics) or ILC; closes the execution gap.
 `execute`: many servo executions at once (initial sway, commands, gains, payload, damping) in
 C MuJoCo (`mujoco.rollout`, the CPU) or MJX (vmapped, a GPU).
+`mjx_crane`: the servo model's state conversions, case parameters, gravity load and inverse
+dynamics in MJX, shared by the MJX executions.
 `evaluate`: a maneuver's plans executed and their residual sway measured (`jaxdp evaluate`).
 `controlled`: controllers (`jaxdp.control`: open loop, feedback, replanning) run at 60 Hz on
-the sway sensed in C MuJoCo, through the servos (`jaxdp evaluate --controller`).
+the sway sensed in C MuJoCo or MJX, through the servos (`jaxdp evaluate --controller`).
 
 Importing this package does not import mujoco (nor mujoco.mjx); the functions do.
 """

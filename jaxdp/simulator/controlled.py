@@ -4,7 +4,10 @@
 `jaxdp.control.ControllerSpec`: open loop, TV-LQR feedback, replanning) drive the MuJoCo model
 of `jaxdp.simulator.servo`: a batch of cases, one jitted controller tick vmapped over them, and
 between the ticks C MuJoCo stepping each case's servo model (its payload mass, hinge damping
-and servo gains) at the physics timestep. At tick i (t_i = i / rate):
+and servo gains) at the physics timestep (``sim="mujoco"``, the CPU); or, with ``sim="mjx"``
+(a GPU), the same loop as one `lax.scan` over the ticks in MJX (`jaxdp.simulator.mjx_crane`),
+vmapped over the cases and cut into chunks (it agrees with C MuJoCo to round-off, tested). At
+tick i (t_i = i / rate):
 
 1. the sensor samples the MuJoCo state: th5, th6 and their rates with Gaussian noise, the
    joints exactly; the controller gets the sample from `latency` ticks before;
@@ -18,7 +21,9 @@ and servo gains) at the physics timestep. At tick i (t_i = i / rate):
 With ``command="servo-aware"`` (the default) each sample is corrected online as
 `jaxdp.simulator.feedforward` corrects a whole plan offline: the joint forces the intended
 motion needs, by inverse dynamics on the controller's model of the machine (the plan's
-payload: the controller is not told the load) with the grapple at its last measured sway,
+payload, the controller not being told the load, or the controller's own estimate of it where
+it reports one, as replanning with payload estimation does: its per-tick ``info["mass"]``)
+with the grapple at its last measured sway,
 less the gravity feed-forward, give D(t) at the tick's ends, and the first-order filter
 kv r' + kp r = D (D linear over the tick, integrated exactly per physics step) the offset r
 added to the command: q_cmd = q* + r. ``command="plain"`` sends the intended motion as it is.
@@ -39,16 +44,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import validation
+from .. import batching, validation
 from ..control.kinds import ControllerSpec
 from ..control.loop import Sensor, grid_of, loop_grid
 from ..metrics import HOLD_TIME
 from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
 from ..model.params import CraneParams
-from .execute import case_model
+from .execute import SIMULATORS, case_model
 from .feedforward import JointForces
-from .model import import_mujoco, qpos_qvel_to_state
+from .mjx_crane import MjxCrane
+from .model import import_mujoco, payload_body, qpos_qvel_to_state
 from .servo import gravity_load, physics_states, servo_ctrl
 
 __all__ = ["COMMANDS", "ControlCases", "ControlledExecution", "execute_controller"]
@@ -113,8 +119,11 @@ def execute_controller(
     record_every: int = 10,
     command: str = "servo-aware",
     progress=None,
+    sim: str = "mujoco",
+    chunk_size: int = 1024,
+    devices=None,
 ) -> ControlledExecution:
-    """Run `spec`'s controller on every case in C MuJoCo (see the module docstring).
+    """Run `spec`'s controller on every case in C MuJoCo or MJX (see the module docstring).
 
     Args:
       model: from `jaxdp.simulator.servo.servo_model` (its timestep is the physics step; the
@@ -125,16 +134,27 @@ def execute_controller(
       hold_time: simulated time after the longest tf [s].
       record_every: keep every n-th physics step's state.
       command: "servo-aware" (default) or "plain" (the module docstring).
-      progress: None, or a callable (ticks done, ticks) called every second of simulated time.
+      progress: C MuJoCo: None, or a callable (ticks done, ticks) called every second of
+        simulated time. MJX: a progress bar over the chunks when true.
+      sim: "mujoco" (C MuJoCo, the CPU) or "mjx" (one jitted loop, the GPU).
+      chunk_size: MJX: cases a chunk (one compiled call each; the batch is cut into chunks,
+        each spread over `devices`).
+      devices: MJX: the devices (default all local devices, `jaxdp.batching.map_chunks`).
 
     Returns:
-      `ControlledExecution`.
+      `ControlledExecution`. MJX records the state at every tick's end (`record_every` is C
+      MuJoCo's).
     """
+    validation.choice("command", command, COMMANDS)
+    validation.choice("sim", sim, SIMULATORS)
+    validation.integer("record_every", record_every, 1)
+    sensor = Sensor(*sensor).validate()
+    if sim == "mjx":
+        return _execute_mjx(model, spec, cases, sensor, hold_time, command, bool(progress),
+                            chunk_size, devices)
     mujoco = import_mujoco()
     from mujoco import rollout
 
-    validation.choice("command", command, COMMANDS)
-    sensor = Sensor(*sensor).validate()
     dtype = jnp.asarray(cases.plan_us).dtype
     B = int(np.shape(cases.payload_mass)[0])
     tf = np.asarray(cases.maneuver.tf, float).reshape(B)
@@ -175,12 +195,15 @@ def execute_controller(
     r = np.zeros((B, 4))
     if aware:
         # The controller's model: the plan's payload and damping (the servo gains do not enter
-        # inverse dynamics or the gravity load, so one model serves every case).
-        own = case_model(model, float(cases.plan_params.m), float(cases.plan_params.b5),
-                         float(cases.plan_params.b6), kp[0], kv[0])
-        needs = JointForces(own)
-        demand = np.stack([needs(x, np.zeros(4)) - gravity_load(own, x[state.JOINTS], scratch)[0]
-                           for x in x0])
+        # inverse dynamics or the gravity load), one per case, its payload the controller's
+        # estimate where it reports one.
+        own = [case_model(model, float(cases.plan_params.m), float(cases.plan_params.b5),
+                          float(cases.plan_params.b6), kp[0], kv[0]) for _ in range(B)]
+        needs = [JointForces(m_b) for m_b in own]
+        body = payload_body(model)
+        demand = np.stack([needs[b](x, np.zeros(4))
+                           - gravity_load(own[b], x[state.JOINTS], scratch)[0]
+                           for b, x in enumerate(x0)])
     x_now = x0.copy()
     samples = [x_now + noise[:, 0]] * (L + 1)
     step_count = 0
@@ -202,10 +225,13 @@ def execute_controller(
         tau_next = np.stack([gravity_load(mb, q, scratch)[0] for mb, q in zip(models, q_next)])
         offset = offset_next = r
         if aware:  # D at the tick's end, with the last measured sway; r through the filter
+            if "mass" in info:  # the controller's payload estimate
+                for b, m_b in enumerate(np.asarray(info["mass"], float)):
+                    own[b].body_mass[body] = m_b
             sway = np.asarray(samples[0])  # what the controller has: the delayed sample
             demand_next = np.stack([
-                needs(np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER], u[b, -1])
-                - gravity_load(own, q_next[b], scratch)[0] for b in range(B)])
+                needs[b](np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER], u[b, -1])
+                - gravity_load(own[b], q_next[b], scratch)[0] for b in range(B)])
             r_next = r.copy()
             n_phys = max(1, round(tick_s / ts))
             decay = np.exp(-kp / kv * tick_s / n_phys)
@@ -247,3 +273,144 @@ def execute_controller(
                         *infos)
     return ControlledExecution(np.concatenate(rec_t), np.concatenate(recorded, axis=1),
                                np.stack(commands, axis=1), peak, diverged, info)
+
+
+def _key_data(keys):
+    """The raw data of typed or raw PRNG keys (what crosses to the devices as an array)."""
+    keys = jnp.asarray(keys)
+    return jax.random.key_data(keys) if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key) else keys
+
+
+def _tick_steps(ticks: int, tick_s: float, ts: float) -> np.ndarray:
+    """The physics steps that start in each tick: tick i runs steps [b[i], b[i + 1]) (the C
+    loop's rule: a step belongs to the tick its start time falls in)."""
+    return np.array([math.ceil(i * tick_s / ts - 1e-9) for i in range(ticks + 1)])
+
+
+def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk_size,
+                 devices) -> ControlledExecution:
+    """`execute_controller` in MJX: the same loop as the C one, every case's whole run (the
+    controller's ticks, the command, the physics steps of each tick) one `lax.scan`, vmapped."""
+    dtype = jnp.asarray(cases.plan_us).dtype
+    crane = MjxCrane(model, dtype)
+    B = int(np.shape(cases.payload_mass)[0])
+    tf_max = float(np.max(np.asarray(cases.maneuver.tf, float)))
+    substeps, ticks = loop_grid(tf_max, sensor, hold_time=hold_time)
+    tick_s, ts, L = 1.0 / sensor.rate_hz, crane.timestep, sensor.latency
+    bounds = _tick_steps(ticks, tick_s, ts)
+    per_tick = int(np.max(np.diff(bounds)))
+    n_phys = max(1, round(tick_s / ts))
+    sigma = jnp.asarray(sensor.sigma(), dtype)
+    aware = command == "servo-aware"
+    plan_params = cases.plan_params
+    own_fields = tuple(jnp.asarray(float(v), dtype) for v in
+                       (plan_params.m, plan_params.b5, plan_params.b6))
+
+    def one(case):
+        m_case, us, mass, b5, b6, kp, kv, key = case
+        tf = jnp.asarray(m_case.tf, dtype)
+        m = crane.with_case(mass, b5, b6, kp, kv)
+        # the controller's model: the plan's damping, the plan's payload or the estimate
+        own_mass = own_fields[0]
+        controller = spec.make(spec.prepare(m_case, us, plan_params),
+                               grid_of(m_case, sensor, substeps, dtype))
+        x0 = initial_state(m_case).astype(dtype)
+        noise = jax.random.normal(jax.random.wrap_key_data(key), (ticks, 12)).astype(dtype)
+        noise = noise * sigma
+        qpos, qvel = crane.to_mj(x0)
+        d0 = crane.data.replace(qpos=qpos, qvel=qvel)
+        q0, qd0 = state.joints(x0), state.joint_rates(x0)
+        zero4 = jnp.zeros(4, dtype)
+        own_damping = jnp.stack(own_fields[1:])
+        decay = jnp.exp(-kp / kv * tick_s / n_phys)
+        dt = tick_s / substeps
+
+        def tick(carry, inp):
+            # Tick -1 is a prelude that only computes the first sample's loads (so that the
+            # dynamics are traced once): the controller, the sensor and the physics wait.
+            (d, ctrl, buf, q_c, qd_c, tau, r, demand, peak, bad) = carry
+            i, noise_i, first, last = inp
+            prelude = i < 0
+            x_now = crane.to_x(d.qpos, d.qvel)
+            buf = jnp.where(prelude, buf, jnp.concatenate([buf[1:], (x_now + noise_i)[None]]))
+            sample = buf[0]  # what the controller has: the sample from L ticks before
+            ctrl_next, u, info = controller.tick(ctrl, sample, jnp.maximum(i, 0))
+            ctrl = jax.tree_util.tree_map(lambda a, b: jnp.where(prelude, a, b), ctrl, ctrl_next)
+            u = jnp.where(prelude, 0.0, u)
+
+            def integrate(c, u_k):  # the command's own state: exact on double integrators
+                q, qd = c
+                return (q + dt * qd + 0.5 * dt**2 * u_k, qd + dt * u_k), None
+
+            (q_next, qd_next), _ = jax.lax.scan(integrate, (q_c, qd_c), u)
+            q_next = jnp.where(prelude, q_c, q_next)
+            qd_next = jnp.where(prelude | ((i + 1) * tick_s >= tf - 1e-9), 0.0, qd_next)
+            qd_next = jnp.where(prelude, qd_c, qd_next)
+            # the gravity feed-forward at the next sample; for the servo-aware command, D at
+            # the tick's end with the delayed sample's sway (then r through the filter)
+            x_int = jnp.where(prelude, x0, state.make_state(q_next, qd_next, state.sway(sample)))
+            estimate = info["mass"].astype(dtype) if "mass" in info else own_mass
+            estimate = jnp.where(prelude, own_mass, estimate)
+            tau_next, forces, own_gravity = crane.command_loads(m, mass, estimate, own_damping,
+                                                                q_next, x_int, u[-1])
+            if aware:
+                demand_next = forces - own_gravity
+                k = jnp.arange(n_phys, dtype=dtype)
+                d_k = demand[None] + ((k + 0.5) / n_phys)[:, None] * (demand_next - demand)[None]
+                weights = decay[None] ** (n_phys - 1 - k)[:, None]
+                r_next = r * decay**n_phys + jnp.sum(weights * d_k, axis=0) / kp * (1.0 - decay)
+                r_next = jnp.where(prelude, 0.0, r_next)
+            else:
+                demand_next, r_next = demand, r
+            t0 = i * tick_s
+            start, end = q_c + r, q_next + r_next
+
+            def physics(c, k):
+                d, peak, bad = c
+                step = first + k
+                a = (step * ts - t0) / tick_s
+                q_cmd = start + a * (end - start)
+                ff = tau + a * (tau_next - tau)
+                u_servo = servo_ctrl(q_cmd, (end - start) / tick_s, ff, kp, kv)
+                d1 = crane.step(m, d, u_servo)
+                valid = step < last
+                d = jax.tree_util.tree_map(lambda new, old: jnp.where(valid, new, old), d1, d)
+                x = crane.to_x(d.qpos, d.qvel)
+                late = valid & ((step + 1) * ts >= tf - 1e-9)
+                peak = jnp.where(late, jnp.maximum(peak, jnp.abs(state.sway_angles(x))), peak)
+                return (d, peak, bad | (valid & ~jnp.all(jnp.isfinite(x)))), None
+
+            (d, peak, bad), _ = jax.lax.scan(physics, (d, peak, bad),
+                                             jnp.arange(per_tick, dtype=jnp.int32))
+            x_end = crane.to_x(d.qpos, d.qvel)
+            carry = (d, ctrl, buf, q_next, qd_next, tau_next, r_next, demand_next, peak, bad)
+            return carry, (x_end, jnp.concatenate([q_next + r_next, qd_next]), info)
+
+        carry0 = (d0, controller.init(x0), jnp.broadcast_to(x0 + noise[0], (L + 1, 12)),
+                  q0, qd0, zero4, zero4, zero4, jnp.zeros(2, dtype), jnp.array(False))
+        inputs = (jnp.arange(-1, ticks, dtype=jnp.int32),
+                  jnp.concatenate([noise[:1], noise]),
+                  jnp.asarray(np.concatenate([[0], bounds[:-1]]), jnp.int32),
+                  jnp.asarray(np.concatenate([[0], bounds[1:]]), jnp.int32))
+        carry, (xs, cmds, info) = jax.lax.scan(tick, carry0, inputs)
+        xs, cmds, info = jax.tree_util.tree_map(lambda a: a[1:], (xs, cmds, info))
+        peak, bad = carry[8], carry[9]
+        xs = jnp.concatenate([x0[None], xs])
+        cmds = jnp.concatenate([jnp.concatenate([q0, qd0])[None], cmds])
+        return xs, cmds, peak, bad | ~jnp.all(jnp.isfinite(xs)), info
+
+    fn = jax.jit(jax.vmap(one))
+
+    def run(chunk):
+        with jax.numpy_rank_promotion("allow"):  # MJX's own code broadcasts implicitly
+            return fn(chunk)
+
+    batch = (cases.maneuver, jnp.asarray(cases.plan_us),
+             *(jnp.asarray(np.asarray(v, float), dtype) for v in
+               (cases.payload_mass, cases.b5, cases.b6, cases.kp, cases.kv)),
+             _key_data(cases.key))
+    xs, cmds, peak, bad, info = batching.map_chunks(
+        run, batch, chunk_size=min(int(chunk_size), B), devices=devices, progress=progress,
+        desc="controlled MJX")
+    t = np.concatenate([[0.0], bounds[1:] * ts])
+    return ControlledExecution(t, xs, cmds, peak, bad, info)

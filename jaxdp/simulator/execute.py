@@ -31,7 +31,8 @@ import numpy as np
 from .. import batching, validation
 from ..model import state
 from .command import MODES, CommandedTrajectory, command_at
-from .model import crane_addresses, import_mjx, import_mujoco, joint_addresses
+from .mjx_crane import MjxCrane
+from .model import joint_addresses, payload_body
 from .servo import gravity_load, rollout_states, servo_ctrl, set_servo_gains
 
 __all__ = ["SIMULATORS", "ExecutionCases", "Execution", "case_model", "servo_controls", "execute"]
@@ -104,17 +105,11 @@ def _check_cases(cases: ExecutionCases, sample_t):
 def case_model(model, payload_mass, b5, b6, kp, kv):
     """A copy of the servo model with one case's payload mass, hinge damping and gains."""
     m = copy.copy(model)
-    body = _payload_body(m)
+    body = payload_body(m)
     m.body_mass[body] = payload_mass
     adr = joint_addresses(m)
     m.dof_damping[adr["th5"][1]], m.dof_damping[adr["th6"][1]] = b5, b6
     return set_servo_gains(m, kp, kv)
-
-
-def _payload_body(model):
-    mujoco = import_mujoco()
-
-    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "g6")
 
 
 def servo_controls(t, sample_t, q, qd, tau, kp, kv, mode: str):
@@ -161,68 +156,28 @@ def mjx_executor(model, steps: int, mode: str = "linear", record_every: int = 1)
       fn(cases: ExecutionCases of jnp arrays, sample_t (J,)) -> (x (B, R, 12),
       residual_sway (B, 2), diverged (B,)), R = steps / record_every + 1.
     """
-    mjx = import_mjx()  # imported here, its warp notice kept off stdout
-
     if steps % record_every:
         raise validation.SettingError(
             "steps", f"steps ({steps}) must be a multiple of record_every ({record_every})")
-    adr = joint_addresses(model)
-    qadr, dofs = (jnp.asarray(a) for a in crane_addresses(model))
-    q5, v5, q6, v6 = adr["th5"][0], adr["th5"][1], adr["th6"][0], adr["th6"][1]
-    body = _payload_body(model)
-    dt = float(model.opt.timestep)
-    mx = mjx.put_model(model)
+    crane = MjxCrane(model, jnp.asarray(0.0).dtype)  # float64 under x64, else float32
+    dt = crane.timestep
     n_rec = steps // record_every
 
-    # jaxdp's state <-> MuJoCo's (physical variant: the th5 hinge measures from the boom
-    # tip, th5 - th2 - th3; `jaxdp.simulator.model.state_to_qpos_qvel` in NumPy)
-    def to_mj(x):
-        q, qd, s = state.joints(x), state.joint_rates(x), state.sway(x)
-        qpos = jnp.zeros(model.nq, x.dtype).at[qadr].set(q)
-        qvel = jnp.zeros(model.nv, x.dtype).at[dofs].set(qd)
-        qpos = qpos.at[q5].set(s[0] - q[1] - q[2]).at[q6].set(s[2])
-        qvel = qvel.at[v5].set(s[1] - qd[1] - qd[2]).at[v6].set(s[3])
-        return qpos, qvel
-
-    def to_x(qpos, qvel):
-        q, qd = qpos[qadr], qvel[dofs]
-        s = jnp.stack([qpos[q5] + q[1] + q[2], qvel[v5] + qd[1] + qd[2], qpos[q6], qvel[v6]])
-        return state.make_state(q, qd, s)
-
     def one(case: ExecutionCases, sample_t):
-        dtype = case.x0.dtype
         kp, kv = case.kp, case.kv
-        gain = mx.actuator_gainprm.astype(dtype).at[:, 0].set(kp)
-        bias = mx.actuator_biasprm.astype(dtype)
-        bias = bias.at[:, 0].set(0.0).at[:, 1].set(-kp).at[:, 2].set(-kv)
-        m = mx.replace(
-            body_mass=mx.body_mass.astype(dtype).at[body].set(case.payload_mass),
-            dof_damping=mx.dof_damping.astype(dtype).at[v5].set(case.b5).at[v6].set(case.b6),
-            actuator_gainprm=gain,
-            actuator_biasprm=bias,
-        )
-        d0 = mjx.make_data(m)
-        d0 = jax.tree_util.tree_map(
-            lambda a: a.astype(dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a, d0
-        )
-
-        def gravity(q):
-            zero = jnp.zeros(4, dtype)
-            qpos, qvel = to_mj(state.make_state(q, zero, zero))
-            d = mjx.fwd_velocity(m, mjx.fwd_position(m, d0.replace(qpos=qpos, qvel=qvel)))
-            return d.qfrc_bias[dofs]
-
-        tau = jax.vmap(gravity)(case.q)
-        t = jnp.arange(steps, dtype=dtype) * dt
+        m = crane.with_case(case.payload_mass, case.b5, case.b6, kp, kv)
+        to_x = crane.to_x
+        tau = jax.vmap(lambda q: crane.gravity_load(m, q))(case.q)
+        t = jnp.arange(steps, dtype=crane.dtype) * dt
         ctrl = servo_controls(t, sample_t, case.q, case.qd, tau, kp, kv, mode)
-        qpos, qvel = to_mj(case.x0)
-        d = d0.replace(qpos=qpos, qvel=qvel)
+        qpos, qvel = crane.to_mj(case.x0)
+        d = crane.data.replace(qpos=qpos, qvel=qvel)
         x0 = to_x(qpos, qvel)
 
         def step(carry, inp):
             d, peak = carry
             u, i = inp
-            d = mjx.step(m, d.replace(ctrl=u))
+            d = crane.step(m, d, u)
             x = to_x(d.qpos, d.qvel)
             late = (i + 1) * dt >= case.tf - 1e-9
             peak = jnp.where(late, jnp.maximum(peak, jnp.abs(state.sway_angles(x))), peak)

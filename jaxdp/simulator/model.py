@@ -385,6 +385,13 @@ def full_mass_matrix(model, data, out=None):
     return out
 
 
+def payload_body(model) -> int:
+    """The id of the payload's body (g6, the grapple and its logs)."""
+    mujoco = import_mujoco()
+
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "g6")
+
+
 def crane_addresses(model):
     """qpos and dof addresses of the four crane joints th1, th2, th3, d4: two int arrays (4,)."""
     adr = joint_addresses(model)
