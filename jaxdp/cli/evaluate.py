@@ -281,7 +281,7 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
     results = {}
     t0 = time.perf_counter()
     for label, (kind, us, maneuver) in runs.items():
-        notice(args, f"jaxdp evaluate: {label} ({kind}) in MuJoCo")
+        notice(args, f"jaxdp evaluate: {label} ({kind}) in {args.sim}")
         us = jnp.asarray(us)
         one = lambda v: jax.tree.map(lambda a: jnp.asarray(a)[None], v)
         cases = ControlCases(one(maneuver), us[None], plan_params,
@@ -289,7 +289,7 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
                              np.array([float(sim_params.b6)]), kp[None], kv[None], key[None])
         spec = controller_spec(kind, sensor, replan=replan)
         results[label] = execute_controller(model, spec, cases, sensor, HOLD_TIME,
-                                            command=args.command)
+                                            command=args.command, sim=args.sim)
     sim_seconds = time.perf_counter() - t0
     res = {k: np.degrees(r.residual_sway[0]) for k, r in results.items()}
     q = res["quintic"]
@@ -305,7 +305,7 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
     diverged = {k: bool(r.diverged[0]) for k, r in results.items()}
     summary.update(
         command="evaluate", residual_sway_deg={"quintic": q.tolist(), "dp": res["dp"].tolist()},
-        ratio=ratio(res["dp"]), equations=equations, diverged=diverged, sim="mujoco",
+        ratio=ratio(res["dp"]), equations=equations, diverged=diverged, sim=args.sim,
         command_kind=args.command, interpolation="linear", hinge=args.hinge,
         servo={"bandwidth_hz": list(gains.bandwidth_hz),
                "damping_ratio": list(gains.damping_ratio), "timestep_s": 1e-3, "rate_hz": 60.0},

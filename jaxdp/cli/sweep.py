@@ -26,13 +26,18 @@ JSON keys: n, failures, failure_reasons, ratio_median, ratio_p95, ratio_max
   (after the first chunk; with a single chunk compilation included, and
   plans_per_second_includes_compile true), plans_per_second_with_compile, settings,
   device; with
-  --evaluate also sim_ratio_median, sim_ratio_p95, sim_diverged.
+  --evaluate also sim_ratio_median, sim_ratio_p95, sim_ratio_max, sim_diverged; with
+  --controller also controller, payload_estimate_error_p95 (mpc) and, with --shaper,
+  shaper, sim_shaped_ratio_median, sim_shaped_ratio_p95.
 
-example: jaxdp sweep --n 2000 --seed 1 --json -
+examples: jaxdp sweep --n 2000 --seed 1 --json -
+          jaxdp sweep --n 200 --evaluate mujoco --controller mpc --plan-payload 495 \
+              --payload 250 1500 --shaper zvd
 """
 
 
 def add_parser(sub) -> None:
+    from ..control.kinds import CONTROLLERS
     from ..planning.planner import METHODS, SOLVERS, PlannerConfig
     from ..simulator.execute import SIMULATORS
     from ..simulator.feedforward import COMMANDS
@@ -87,11 +92,30 @@ def add_parser(sub) -> None:
     w.add_argument("--evaluate", default=None, choices=SIMULATORS,
                    help="also execute each plan and its quintic in the simulator on 60 Hz servo "
                    "commands: mjx (GPU) or mujoco (C, CPU)")
-    w.add_argument("--command", default="plain", choices=COMMANDS,
+    w.add_argument("--command", default=None, choices=COMMANDS,
                    help="with --evaluate: the 60 Hz command (default plain: the planned "
                    "positions and rates, vectorized; servo-aware: corrected for the servos' lag, "
                    "about 1 s of CPU work per plan; with --hinge physical, A, B and C at their "
-                   "minimum tf leave 0.007-0.023 deg with it against 0.29-0.60 deg plain)")
+                   "minimum tf leave 0.007-0.023 deg with it against 0.29-0.60 deg plain); with "
+                   "--controller servo-aware (default, corrected online) or plain")
+    w.add_argument("--plan-payload", type=float, default=None, metavar="KG",
+                   help="plan every case for this payload [kg], > 0; the case's drawn payload "
+                   "(--payload) is then the actual one, unknown to the plan (default: each case "
+                   "planned for its own)")
+    cli_args.add_robust_arguments(w)
+    cli_args.add_shaper_arguments(w)
+    g = w.add_argument_group("closed loop (a controller on measured sway, with --evaluate)")
+    g.add_argument("--controller", default=None, choices=CONTROLLERS,
+                   help="run each plan through a controller at 60 Hz on the simulator's sensed "
+                   "sway against its case's payload: open-loop, feedback (TV-LQR) or mpc "
+                   "(replanning with the payload estimated over --payload); the quintic (and "
+                   "--shaper) open loop through the same path; needs --plan-payload or "
+                   "--payload-range")
+    g.add_argument("--sensor-noise", type=float, default=0.1,
+                   help="--controller: sensor noise [deg] on th5, th6 (deg/s on their rates), "
+                   ">= 0 (default 0.1)")
+    g.add_argument("--latency", type=int, default=1,
+                   help="--controller: the sample's age in 60 Hz ticks, >= 0 (default 1)")
     w.add_argument("--out", metavar="DIR", default=None,
                    help="folder (default out/sweep_<N>_seed<SEED>); rerun on it to resume")
     w.add_argument("--json", metavar="FILE", default=None,
@@ -112,9 +136,17 @@ def settings_from_args(args):
                                 payload_kg=tuple(args.payload))
     planner = PlannerConfig(steps=args.steps, method=args.method, passes=args.passes,
                             solver=args.solver, fused=args.fused)
+    command = args.command or ("servo-aware" if args.controller else "plain")
     return SweepSettings(scenarios=scenarios, planner=planner, dtype=args.dtype,
                          chunk_size=args.chunk_size, hinge=args.hinge, check_dt=args.check_dt,
-                         evaluate=args.evaluate, command=args.command).validate()
+                         evaluate=args.evaluate, command=command,
+                         plan_payload=args.plan_payload,
+                         payload_range=(None if args.payload_range is None
+                                        else tuple(args.payload_range)),
+                         samples=args.samples, placement=args.placement,
+                         robust_form=args.robust_form, controller=args.controller,
+                         sensor_noise_deg=args.sensor_noise, latency=args.latency,
+                         shaper=args.shaper, shaper_timing=args.shaper_timing).validate()
 
 
 def run(args) -> int:
@@ -150,9 +182,22 @@ def format_sweep_table(s: dict) -> str:
         f"{fmt(s['ratio_max'], '.3g')}",
     ]
     if s.get("sim"):
-        lines.append(f"in the simulator ({s['sim']}, plain 60 Hz command): median "
+        c = s.get("controller")
+        how = (f"{s['settings']['command']} 60 Hz command" if c is None else
+               f"{c['kind']} controller, {c['command']} command, plans for "
+               + (f"{c['payload_range_kg'][0]:g}-{c['payload_range_kg'][1]:g} kg"
+                  if c["payload_range_kg"] else f"{c['plan_payload_kg']:g} kg"))
+        lines.append(f"in the simulator ({s['sim']}, {how}): median "
                      f"{fmt(s['sim_ratio_median'], '.3g')}, p95 {fmt(s['sim_ratio_p95'], '.3g')}"
-                     f", diverged {s['sim_diverged']}")
+                     f", max {fmt(s.get('sim_ratio_max'), '.3g')}, diverged {s['sim_diverged']}")
+        if s.get("shaper"):
+            lines.append(f"{s['shaper'].upper()} shaper ({s['shaper_timing']}) / quintic in "
+                         f"the simulator: median {fmt(s['sim_shaped_ratio_median'], '.3g')}, "
+                         f"p95 {fmt(s['sim_shaped_ratio_p95'], '.3g')} "
+                         f"({s['shaper_cases']} cases it fits)")
+        if s.get("payload_estimate_error_p95") is not None:
+            lines.append(f"payload estimate error p95: "
+                         f"{100 * s['payload_estimate_error_p95']:.2g} %")
     lines.append(
         f"throughput: {fmt(s['plans_per_second'], '.4g')} plans/s "
         + ("(one chunk: compilation included), " if s.get("plans_per_second_includes_compile")

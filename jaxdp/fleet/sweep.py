@@ -30,9 +30,14 @@ import numpy as np
 
 from .. import batching, io, validation
 from .._version import __version__
+from ..control.kinds import CONTROLLERS
+from ..control.loop import Sensor
 from ..metrics import validate_check_dt
 from ..model.params import HINGES, CraneParams
 from ..planning.planner import PlannerConfig
+from ..planning.robust import FORMS, PLACEMENTS
+from ..planning.shaping import SHAPERS, TIMINGS
+from ..simulator.controlled import COMMANDS as CONTROLLED_COMMANDS
 from ..simulator.execute import SIMULATORS
 from ..simulator.feedforward import COMMANDS
 from .batch import (
@@ -44,7 +49,7 @@ from .batch import (
     chunk_planner,
     summarize,
 )
-from .evaluation import evaluate_batch
+from .evaluation import evaluate_batch, evaluate_controlled_batch
 from .scenarios import RandomScenarios
 
 __all__ = ["SweepSettings", "SweepMismatch", "run_sweep", "load_sweep", "DTYPES"]
@@ -69,7 +74,21 @@ class SweepSettings(NamedTuple):
       check_dt: the nonlinear check's RK4 step bound [s] (`jaxdp.Check.with_step`).
       evaluate: also execute every plan and its quintic in the simulator: None, "mujoco" or
         "mjx".
-      command: with `evaluate`, the 60 Hz command (`jaxdp.simulator.feedforward.COMMANDS`).
+      command: with `evaluate`, the 60 Hz command (`jaxdp.simulator.feedforward.COMMANDS`;
+        with a controller "servo-aware" or "plain").
+      plan_payload: the payload every plan assumes [kg]; the case's drawn payload is then the
+        actual one, unknown to the plan. None (default): each case is planned for its own.
+      payload_range: (lo, hi) [kg]: robust plans for every payload in the range
+        (`jaxdp.plan_robust` with `samples` samples at `placement`, `robust_form`), the drawn
+        payload the actual one.
+      controller: with `evaluate`: run each plan through a controller on the sensed sway
+        (`jaxdp.control.CONTROLLERS`: "open-loop", "feedback", "mpc"), against its case's
+        payload, the quintic (and the shaper) open loop through the same path; needs
+        `plan_payload` or `payload_range`.
+      sensor_noise_deg, latency: the controller's sensor (`jaxdp.control.Sensor`).
+      shaper, shaper_timing: with a controller, also the quintic shaped by a two-mode
+        shaper (`jaxdp.planning.shaping`) designed for the plans' payload (the middle of
+        `payload_range`).
     """
 
     scenarios: RandomScenarios
@@ -80,6 +99,16 @@ class SweepSettings(NamedTuple):
     check_dt: float = 1e-3
     evaluate: str | None = None
     command: str = "plain"
+    plan_payload: float | None = None
+    payload_range: tuple | None = None
+    samples: int = 5
+    placement: str = "gauss"
+    robust_form: str = "samples"
+    controller: str | None = None
+    sensor_noise_deg: float = 0.1
+    latency: int = 1
+    shaper: str | None = None
+    shaper_timing: str = "extended"
 
     def validate(self) -> SweepSettings:
         """Raise `SettingError` naming the field; return the settings with every default
@@ -94,7 +123,58 @@ class SweepSettings(NamedTuple):
         if self.evaluate is not None:
             v.choice("evaluate", self.evaluate, SIMULATORS)
         v.choice("command", self.command, COMMANDS)
-        return self._replace(scenarios=scen, planner=planner, check_dt=check_dt)
+        fields = {}
+        if self.plan_payload is not None:
+            fields["plan_payload"] = v.number("plan_payload", self.plan_payload, above=0,
+                                              unit="kg")
+        if self.payload_range is not None:
+            fields["payload_range"] = v.interval("payload_range", self.payload_range,
+                                                 positive=True, unit="kg")
+            if self.plan_payload is not None:
+                raise v.SettingError("plan_payload", "plan_payload and payload_range exclude "
+                                     "each other (a robust plan assumes the whole range)")
+            v.integer("samples", self.samples, 1)
+            v.choice("placement", self.placement, PLACEMENTS)
+            v.choice("robust_form", self.robust_form, FORMS)
+        if self.controller is not None:
+            v.choice("controller", self.controller, CONTROLLERS)
+            if self.evaluate is None:
+                raise v.SettingError("controller", "controller needs evaluate (the simulator "
+                                     "the controller runs against)")
+            if self.plan_payload is None and self.payload_range is None:
+                raise v.SettingError("controller", "controller runs plans against a payload "
+                                     "they were not told: give plan_payload or payload_range")
+            if self.command not in CONTROLLED_COMMANDS:
+                raise v.SettingError("command", f"with controller, command must be one of "
+                                     f"{CONTROLLED_COMMANDS}, got {self.command!r}")
+            Sensor(noise_deg=self.sensor_noise_deg, noise_rate_deg_s=self.sensor_noise_deg,
+                   latency=self.latency).validate()
+        if self.shaper is not None:
+            v.choice("shaper", self.shaper, SHAPERS)
+            v.choice("shaper_timing", self.shaper_timing, TIMINGS)
+            if self.controller is None:
+                raise v.SettingError("shaper", "shaper needs controller (the shaped quintic "
+                                     "runs through the controller's command path)")
+        return self._replace(scenarios=scen, planner=planner, check_dt=check_dt, **fields)
+
+    def plan_params(self) -> CraneParams:
+        """The crane every plan assumes: `params` with plan_payload, or the middle of
+        payload_range (each case's own payload when neither is set: see `params`)."""
+        p = self.params()
+        if self.plan_payload is not None:
+            return p._replace(m=float(self.plan_payload))
+        if self.payload_range is not None:
+            return p._replace(m=0.5 * (self.payload_range[0] + self.payload_range[1]))
+        return p
+
+    def robust_samples(self):
+        """The robust plans' `ParameterSamples`, or None."""
+        if self.payload_range is None:
+            return None
+        from ..planning.robust import parameter_range
+
+        return parameter_range(self.params(), count=self.samples, placement=self.placement,
+                               m=tuple(self.payload_range))
 
     def to_json(self) -> dict:
         """A JSON-able dict, the nested settings as dicts (check_dt's unit in its key)."""
@@ -109,6 +189,8 @@ class SweepSettings(NamedTuple):
         """The inverse of `to_json`."""
         d = dict(d)
         d["check_dt"] = d.pop("check_dt_s")
+        if d.get("payload_range") is not None:
+            d["payload_range"] = tuple(d["payload_range"])
         return cls(scenarios=RandomScenarios.from_json(d.pop("scenarios")),
                    planner=PlannerConfig(**d.pop("planner")), **d)
 
@@ -188,9 +270,27 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
     if start:
         log(f"resuming: {start} of {plan.count} chunks already in {store.folder}")
 
+    plan_params = s.plan_params()
+
     def evaluate(lo, hi, out):  # the chunk's plans in the simulator, on the host
-        sim = evaluate_batch(scen.take(np.arange(lo, hi)), out.pop("us"), params,
-                             sim=s.evaluate, command=s.command)
+        cases = scen.take(np.arange(lo, hi))
+        if s.controller is None:
+            sim = evaluate_batch(cases, out.pop("us"), params, sim=s.evaluate,
+                                 command=s.command)
+        else:
+            from ..control import ReplanConfig
+            from ..control.estimate import EstimatorConfig
+
+            sensor = Sensor(noise_deg=s.sensor_noise_deg, noise_rate_deg_s=s.sensor_noise_deg,
+                            latency=s.latency)
+            lo_kg, hi_kg = s.scenarios.payload_kg
+            replan = ReplanConfig(estimator=EstimatorConfig(low=lo_kg, high=hi_kg)
+                                  if lo_kg < hi_kg else EstimatorConfig())
+            sim = evaluate_controlled_batch(
+                cases, out.pop("us"), params.with_hinge("physical"),
+                plan_params, (s.controller, sensor, replan), case_index=np.arange(lo, hi),
+                seed=s.scenarios.seed, sim=s.evaluate, command=s.command, shaper=s.shaper,
+                shaper_timing=s.shaper_timing)
         sim.pop("simulated")  # a plan that is not finite: its case's status already says so
         return {**out, **sim}
 
@@ -203,7 +303,13 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         t_last[0] = now
 
     t0 = time.perf_counter()
-    batching.map_chunks(chunk_planner(config, params, check, keep_plans=bool(s.evaluate)), scen,
+    planner = chunk_planner(config, params, check, keep_plans=bool(s.evaluate),
+                            samples=s.robust_samples(), form=s.robust_form)
+    if s.plan_payload is not None:  # every plan for one payload, the drawn one the actual
+        known = planner
+        planner = lambda sc: known(sc._replace(
+            payload_mass=jax.numpy.full_like(sc.payload_mass, s.plan_payload)))
+    batching.map_chunks(planner, scen,
                         chunk_size=plan.size, devices=devices, progress=progress, desc="sweep",
                         finish=evaluate if s.evaluate else None, on_chunk=on_chunk, store=store)
     wall = time.perf_counter() - t0
@@ -274,5 +380,19 @@ def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks) -> dict:
         good = ok & ~r["sim_diverged"]
         sw = np.max(r["sim_ratio"][good], axis=1) if good.any() else np.zeros(0)
         out.update(sim=s.evaluate, sim_diverged=int(r["sim_diverged"].sum()),
-                   sim_ratio_median=pct(sw, 50), sim_ratio_p95=pct(sw, 95))
+                   sim_ratio_median=pct(sw, 50), sim_ratio_p95=pct(sw, 95),
+                   sim_ratio_max=float(sw.max()) if sw.size else None)
+        if s.controller is not None:
+            out["controller"] = {"kind": s.controller, "sensor_noise_deg": s.sensor_noise_deg,
+                                 "latency_ticks": s.latency, "command": s.command,
+                                 "plan_payload_kg": float(s.plan_params().m),
+                                 "payload_range_kg": s.payload_range}
+        if "sim_payload_estimate" in r and good.any():
+            err = np.abs(r["sim_payload_estimate"][good] / r["payload_mass"][good] - 1.0)
+            out["payload_estimate_error_p95"] = pct(err, 95)
+        if "sim_shaped_ratio" in r:
+            fits = good & np.all(np.isfinite(r["sim_shaped_ratio"]), axis=1)
+            sh = np.max(r["sim_shaped_ratio"][fits], axis=1) if fits.any() else np.zeros(0)
+            out.update(shaper=s.shaper, shaper_timing=s.shaper_timing, shaper_cases=int(sh.size),
+                       sim_shaped_ratio_median=pct(sh, 50), sim_shaped_ratio_p95=pct(sh, 95))
     return out
