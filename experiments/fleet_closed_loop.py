@@ -111,13 +111,14 @@ def _all_methods(model, maneuvers, params, mass, bandwidth, keys, sensor):
     quintic, nominal, robust = _plans(maneuvers, params)
     C.log("plans made")
     estimating = ReplanConfig(estimator=EstimatorConfig(*RANGE))
+    # the most telling first (a run cut short keeps them: --sim mjx writes each as it is done)
     runs = {"quintic": ("open-loop", quintic, maneuvers, None),
-            "nominal plan": ("open-loop", nominal, maneuvers, None),
+            "replanning with payload estimate": ("mpc", nominal, maneuvers, estimating),
             "robust plan": ("open-loop", robust, maneuvers, None),
             "feedback": ("feedback", nominal, maneuvers, None),
+            "nominal plan": ("open-loop", nominal, maneuvers, None),
             "replanning, plan's payload": ("mpc", nominal, maneuvers,
-                                           estimating._replace(estimate=False)),
-            "replanning with payload estimate": ("mpc", nominal, maneuvers, estimating)}
+                                           estimating._replace(estimate=False))}
     fits = {}
     modes = _modes(maneuvers, params)
     for kind in shaping.SHAPERS:
@@ -131,6 +132,9 @@ def _all_methods(model, maneuvers, params, mass, bandwidth, keys, sensor):
         C.log(label)
         sway[label], diverged[label] = _run(model, kind, us, mans, params, mass, kp, kv, keys,
                                             sensor, replan)
+        if SIM.get("partial"):  # what is done so far, should the run be cut short
+            C.write_json(SIM["partial"], dict(payload=mass, bandwidth=bandwidth,
+                                              residual_sway=sway, diverged=diverged))
     ratio = {k: v / sway["quintic"] for k, v in sway.items()}
     for k, ok in fits.items():
         ratio[k] = np.where(ok, ratio[k], np.nan)
@@ -158,7 +162,8 @@ def main():
                     help="C MuJoCo on the CPU (default) or MJX (a GPU)")
     ap.add_argument("--chunk", type=int, default=1024, help="MJX: cases a compiled call")
     args = ap.parse_args()
-    SIM.update(sim=args.sim, chunk=args.chunk)
+    partial = None if args.sim == "mujoco" else f"fleet_closed_loop_{args.sim}_partial.json"
+    SIM.update(sim=args.sim, chunk=args.chunk, partial=partial)
     began = time.perf_counter()
     params = jaxdp.CraneParams().with_hinge("physical")
     model = servo_model(params)

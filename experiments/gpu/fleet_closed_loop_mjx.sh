@@ -5,7 +5,8 @@
 #   against the payload; the C MuJoCo run of the same study is
 #   experiments/results/fleet_closed_loop.json.
 # Script: experiments/fleet_closed_loop.py --sim mjx
-# Result: $OUT/fleet_closed_loop_mjx_$GPU.{json,md,png} -> experiments/results/gpu/
+# Result: $OUT/fleet_closed_loop_mjx_$GPU.{json,md,png} -> experiments/results/gpu/ (and, written
+#   after every method, fleet_closed_loop_mjx_partial_$GPU.json: the runs done if time ran out)
 # Run: `N=1000 bash experiments/gpu/fleet_closed_loop_mjx.sh` (OUT=<folder>, the wheels in
 #   .whl/); N scenarios (default 1000).
 source experiments/gpu/setup.sh
@@ -13,3 +14,4 @@ timeout ${LIMIT:-560} python3 experiments/fleet_closed_loop.py --sim mjx --n ${N
     --chunk ${CHUNK:-1024} 2>&1 | quiet | grep -v "it/s\]" | tail -40
 for e in json md; do cp experiments/results/fleet_closed_loop_mjx.$e $OUT/fleet_closed_loop_mjx_$GPU.$e; done
 cp experiments/figures/fleet_closed_loop_mjx_B.png $OUT/fleet_closed_loop_mjx_$GPU.png
+cp experiments/results/fleet_closed_loop_mjx_partial.json $OUT/fleet_closed_loop_mjx_partial_$GPU.json
