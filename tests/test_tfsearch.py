@@ -223,8 +223,8 @@ def test_grid_minimum_definitions():
     np.testing.assert_array_equal(index, [1, -1, 0])
     grid = G.default_grid(ABC, P, SETTINGS, spacing=0.01)
     tb = T.time_bounds(ABC.maneuver, P, SETTINGS)
-    np.testing.assert_allclose(grid[:, 0], tb.lower) and np.testing.assert_allclose(
-        grid[:, -1], tb.upper)
+    np.testing.assert_allclose(grid[:, 0], tb.lower)
+    np.testing.assert_allclose(grid[:, -1], tb.upper)
     assert np.max(grid[:, 1:] / grid[:, :-1]) <= 1.01 + 1e-12
 
 
