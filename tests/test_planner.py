@@ -64,7 +64,7 @@ def test_effort_sum_with_scaled_penalty_is_the_same_problem():
 
 
 def test_changing_tf_does_not_recompile():
-    cfg = jaxdp.PlannerConfig(steps=40, method="iterated", passes=2)
+    cfg = jaxdp.PlannerConfig(steps=40, method="iterated", passes=3)  # as the vmap test's
     jaxdp.plan(jaxdp.maneuver("B", tf=3.5), P, cfg)
     before = _plan_jit._cache_size()
     for tf in (3.0, 4.2, 5.5):
@@ -88,7 +88,9 @@ def test_grad_wrt_tf_matches_central_differences(method, passes, discretization)
 
     tf, eps = jnp.array(3.5), 1e-5
     g = jax.grad(terminal_sway_energy)(tf)
-    fd = (terminal_sway_energy(tf + eps) - terminal_sway_energy(tf - eps)) / (2 * eps)
+    # the central difference from the values of jax.grad's own compiled forward pass
+    value = lambda t: jax.vjp(terminal_sway_energy, t)[0]
+    fd = (value(tf + eps) - value(tf - eps)) / (2 * eps)
     assert np.isfinite(float(g))
     np.testing.assert_allclose(g, fd, rtol=1e-5)
 

@@ -22,6 +22,7 @@ from jaxdp.control import (
 )
 from jaxdp.control.replan import resample_inputs
 from jaxdp.model.maneuvers import initial_state
+from jaxdp.planning.nominal import quintic_inputs
 
 P = jaxdp.CraneParams()
 B = jaxdp.maneuver("B")
@@ -30,6 +31,9 @@ SENSOR = Sensor()
 QUIET = Sensor(noise_deg=0.0, noise_rate_deg_s=0.0)
 SUB, TICKS = loop_grid(3.5, SENSOR)
 TICK_SOLVER = jaxdp.PlannerConfig(steps=50, method="lnt")
+# replan_tick is a plain function: jitted here, the ticks of one planner and one kind of guess
+# share a compilation
+tick_jit = jax.jit(replan_tick, static_argnames=("config",))
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +51,7 @@ def _loop(plan_us, true_mass, sensor=SENSOR, config=ReplanConfig(planner=TICK_SO
 def test_a_cold_tick_at_the_start_is_the_planner(planned):
     # from x_0 at t = 0 on the plan's crane, the tick's problem is the plan's (eq. 27)
     config = jaxdp.PlannerConfig(steps=N).validate()
-    tick = replan_tick(B, initial_state(B), 0.0, None, P, config)
+    tick = tick_jit(B, initial_state(B), 0.0, None, P, config)
     np.testing.assert_allclose(tick.us, planned.us, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(tick.h, planned.h, rtol=1e-15)
 
@@ -62,7 +66,7 @@ def test_a_warm_started_tick_equals_a_cold_one(planned):
     k = int(1.4 / float(planned.h))
     t_prev = k * planned.h
     x_prev = jaxdp.simulate(initial_state(B), planned.us[:k], planned.h, heavy)[-1]
-    prev = replan_tick(B, x_prev, t_prev, None, heavy, config)
+    prev = tick_jit(B, x_prev, t_prev, None, heavy, config)
     tick = 1.0 / 60
     t = t_prev + tick
     x = jaxdp.simulate(x_prev, resample_inputs(prev.us, prev.start, prev.h,
@@ -71,15 +75,18 @@ def test_a_warm_started_tick_equals_a_cold_one(planned):
     x = x.at[8].add(jnp.deg2rad(0.05)).at[11].add(jnp.deg2rad(0.1))
     h = (3.5 - t) / 60
     guess = resample_inputs(prev.us, prev.start, prev.h, t + (jnp.arange(60) + 0.5) * h)
-    cold = replan_tick(B, x, t, None, heavy, config)
-    warm = replan_tick(B, x, t, guess, heavy, config)
+    cold = tick_jit(B, x, t, None, heavy, config)
+    warm = tick_jit(B, x, t, guess, heavy, config)
     scale = float(jnp.max(jnp.abs(cold.us)))
     np.testing.assert_allclose(warm.us, cold.us, atol=1e-6 * scale)
     np.testing.assert_allclose(warm.cost, cold.cost, rtol=1e-8)
     assert bool(cold.converged) and bool(warm.converged)
     one = config._replace(passes=1)
-    gap = lambda g: float(replan_tick(B, x, t, g, heavy, one).cost - cold.cost)
-    assert 0 <= gap(guess) < 1e-3 * gap(None), (gap(guess), gap(None))
+    gap = lambda g: float(tick_jit(B, x, t, g, heavy, one).cost - cold.cost)
+    # the quintic's inputs from t: the cold start's first guess (guess=None), given
+    # explicitly so that both one-pass ticks share a compilation
+    quintic = quintic_inputs(B.q0, B.qf, B.tf, 60, start=t)
+    assert 0 <= gap(guess) < 1e-3 * gap(quintic), (gap(guess), gap(quintic))
     # and the tick really replans: the 495 kg plan's rest is not the optimum at 1500 kg
     rest = resample_inputs(planned.us, 0.0, planned.h, t + (jnp.arange(60) + 0.5) * h)
     assert float(jnp.max(jnp.abs(rest - cold.us))) > 1e-2 * scale

@@ -249,8 +249,10 @@ def test_derivative_in_tf_matches_finite_differences(form):
         return jnp.sum(r.terminal_error ** 2) + jnp.sum(r.us ** 2) * 1e-3
 
     tf, d = jnp.asarray(3.5), 1e-5
-    grad = jax.jvp(objective, (tf,), (jnp.ones_like(tf),))[1]
-    fd = (objective(tf + d) - objective(tf - d)) / (2 * d)
+    # the central difference from the primal outputs of the same compiled jvp program
+    value_and_slope = lambda t: jax.jvp(objective, (t,), (jnp.ones_like(t),))
+    grad = value_and_slope(tf)[1]
+    fd = (value_and_slope(tf + d)[0] - value_and_slope(tf - d)[0]) / (2 * d)
     np.testing.assert_allclose(grad, fd, rtol=1e-5)
     assert abs(float(grad)) > 0
 
@@ -261,10 +263,16 @@ def test_minimum_tf_search_finds_the_shortest_robust_maneuver():
     config = jaxdp.PlannerConfig(steps=40, method="lnt")  # LNT: a third of the compile time
     s = jaxdp.parameter_range(P, count=3, m=(250.0, 1500.0))
     settings = jaxdp.TFSearchSettings(rtol=1e-3)
-    r = jaxdp.search_tf(B, s, config, settings, check_dt=0.02)
+    # jitted: both searches below run one compiled program (called eagerly, search_tf traces
+    # and compiles its loop again on every call)
+    search = jax.jit(jaxdp.search_tf, static_argnames=("config", "settings", "check_dt"))
+    r = search(B, s, config, settings, check_dt=0.02)
     assert int(r.status) == 0, r.status
     tf_min = float(r.tf_min)
-    single = jaxdp.search_tf(B, P, config, settings, check_dt=0.02)
+    # the single-model tf_min: three samples at the design payload plan the single-model plan
+    # (test_coincident_samples_give_the_single_model_plan)
+    single = search(B, jaxdp.parameter_range(P, count=3, m=(P.m, P.m)), config, settings,
+                    check_dt=0.02)
     assert tf_min > float(single.tf_min)  # robustness costs time
 
     def feasible_on_every_sample(tf):
