@@ -2,7 +2,8 @@
 
 `scenarios`: seeded random batches and grids of cases (`Scenarios`); `batch`: `plan_batch`,
 every case planned and judged, in chunks over the devices (`jaxdp.batching`); `evaluation`:
-a batch of plans and their quintics executed in the simulator; `sweep`: resumable sweeps
+a batch of plans and their quintics executed in the simulator (open loop, or through a
+controller against payloads the plans were not told); `sweep`: resumable sweeps
 written chunk by chunk (`jaxdp sweep`).
 """
 
@@ -12,6 +13,7 @@ from .batch import auto_chunk_size as auto_chunk_size
 from .batch import plan_batch as plan_batch
 from .batch import summarize as summarize
 from .evaluation import evaluate_batch as evaluate_batch
+from .evaluation import evaluate_controlled_batch as evaluate_controlled_batch
 from .scenarios import RandomScenarios as RandomScenarios
 from .scenarios import Scenarios as Scenarios
 from .scenarios import Workspace as Workspace
