@@ -12,9 +12,10 @@ import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# One persistent compilation cache for the whole run, shared by the xdist workers, the docstring
-# examples and the command lines and notebooks the tests start as subprocesses (they would
-# otherwise compile the same planner again and again); never the user's cache folder.
+# One persistent compilation cache (a folder in the temporary directory, kept between runs),
+# shared by the xdist workers, the docstring examples and the command lines and notebooks the
+# tests start as subprocesses (they would otherwise compile the same planner again and again);
+# never the user's cache folder. Results do not depend on it: a cached program is the program.
 # tests/test_cli.py tests the command line's own cache in a folder of its own.
 TEST_COMPILE_CACHE = os.environ.setdefault(
     "JAXDP_CACHE_DIR",
