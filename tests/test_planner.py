@@ -54,6 +54,16 @@ def test_lnt_and_lcsi_damp_maneuver_a():
     assert np.all(residual_ratio(m, lcsi.us, 350) < 1.0)
 
 
+def test_lcsi_plans_from_the_initial_sway():
+    # Maneuver C starts swinging; LCSI's absolute variables start at z_0 = x_0 (eqs. 12, 28).
+    # Measured: its first pass ends 0.30 from the goal and leaves 0.32 of the quintic's th5
+    # sway; planned as if from rest (z_0 = 0) it misses by 2.5 and leaves 0.90.
+    m = jaxdp.maneuver("C")
+    lcsi = jaxdp.plan(m, P, jaxdp.PlannerConfig(method="lcsi", discretization="euler", passes=4))
+    assert float(lcsi.terminal_error[0]) < 1.0
+    assert residual_ratio(m, lcsi.us, 350)[0] < 0.6
+
+
 def test_effort_sum_with_scaled_penalty_is_the_same_problem():
     # eq. 27 as printed (w = 1) with p / h has the same minimiser as the h-weighted form with p.
     m, N, p = jaxdp.maneuver("C"), 60, 1e5
