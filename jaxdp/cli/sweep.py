@@ -26,7 +26,8 @@ JSON keys: n, failures, failure_reasons, ratio_median, ratio_p95, ratio_max
   (after the first chunk; with a single chunk compilation included, and
   plans_per_second_includes_compile true), plans_per_second_with_compile, settings,
   device; with
-  --evaluate also sim_ratio_median, sim_ratio_p95, sim_ratio_max, sim_diverged; with
+  --evaluate also sim_ratio_median, sim_ratio_p95, sim_ratio_max, sim_diverged,
+  simulate_seconds (the throughput figures count planning only); with
   --controller also controller, payload_estimate_error_p95 (mpc) and, with --shaper,
   shaper, sim_shaped_ratio_median, sim_shaped_ratio_p95.
 

@@ -272,7 +272,10 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
 
     plan_params = s.plan_params()
 
+    simulating = [0.0, 0.0]  # seconds in the simulator (this chunk, all): not planning time
+
     def evaluate(lo, hi, out):  # the chunk's plans in the simulator, on the host
+        began = time.perf_counter()
         cases = scen.take(np.arange(lo, hi))
         if s.controller is None:
             sim = evaluate_batch(cases, out.pop("us"), params, sim=s.evaluate,
@@ -292,6 +295,9 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
                 seed=s.scenarios.seed, sim=s.evaluate, command=s.command, shaper=s.shaper,
                 shaper_timing=s.shaper_timing)
         sim.pop("simulated")  # a plan that is not finite: its case's status already says so
+        spent = time.perf_counter() - began
+        simulating[0] += spent
+        simulating[1] += spent
         return {**out, **sim}
 
     times = []
@@ -299,7 +305,8 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
 
     def on_chunk(lo, hi, _):
         now = time.perf_counter()
-        times.append((hi - lo, now - t_last[0]))
+        times.append((hi - lo, now - t_last[0] - simulating[0]))
+        simulating[0] = 0.0
         t_last[0] = now
 
     t0 = time.perf_counter()
@@ -314,7 +321,10 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
                         finish=evaluate if s.evaluate else None, on_chunk=on_chunk, store=store)
     wall = time.perf_counter() - t0
     result = load_sweep(out_dir)
-    summary = _summary(result, s, times, wall, start, plan.count)
+    summary = _summary(result, s, times, wall - simulating[1], start, plan.count)
+    summary["wall_seconds"] = wall
+    if s.evaluate:
+        summary["simulate_seconds"] = simulating[1]
     io.write_npz_atomic(os.path.join(out_dir, "results.npz"), **result)
     from ..plotting import plot_ratio_histograms, save_figure
 
