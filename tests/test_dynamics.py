@@ -40,12 +40,16 @@ def euler_lagrange_accelerations(x, u, params):
 def test_eqs_10_11_equal_euler_lagrange():
     keys = jax.random.split(jax.random.PRNGKey(1), 40)
     params = P._replace(m=800.0, b5=150.0)
+    # jitted: one compilation each instead of dispatching every operation of the second-order
+    # derivatives for each of the 40 states
+    paper_fn = jax.jit(lambda x, u: jnp.stack(sway_accelerations(x, u, params)))
+    lagr_fn = jax.jit(lambda x, u: euler_lagrange_accelerations(x, u, params))
     for k in keys:
         k1, k2 = jax.random.split(k)
         x = 1.5 * jax.random.normal(k1, (12,))
         u = 2.0 * jax.random.normal(k2, (4,))
-        paper = jnp.stack(sway_accelerations(x, u, params))
-        lagr = euler_lagrange_accelerations(x, u, params)
+        paper = paper_fn(x, u)
+        lagr = lagr_fn(x, u)
         np.testing.assert_allclose(paper, lagr, rtol=1e-10, atol=1e-10)
 
 

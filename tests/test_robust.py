@@ -112,20 +112,26 @@ def test_ensemble_model_is_the_copies_side_by_side():
     h = B.tf / N
     x0, xf = initial_state(B), goal_state(B)
     us = quintic_inputs(B.q0, B.qf, B.tf, N)
-    ens = models.ensemble(x0, xf, h, s.params, jnp.asarray(s.weights))
-    Xs = ens.simulate(us)
-    for i in range(3):
-        p = jax.tree.map(lambda v, i=i: v[i], s.params)
-        xs = simulate(x0, us, h, p)
+
+    @jax.jit  # one compilation (run eagerly, every rollout and Jacobian compiles on its own)
+    def models_and_copies(params, weights):
+        ens = models.ensemble(x0, xf, h, params, weights)
+        Xs = ens.simulate(us)
+        copies = [simulate(x0, us, h, jax.tree.map(lambda v, i=i: v[i], params))
+                  for i in range(3)]
+        A, Bk = ens.jacobians(Xs[5], us[5])
+        p1 = jax.tree.map(lambda v: v[1], params)
+        A1, B1 = jax.jacfwd(lambda x, u: jaxdp.integrate.rk4_step(x, u, h, p1), (0, 1))(
+            Xs[5, 12:24], us[5])
+        return Xs, copies, A, Bk, A1, B1, ens.scale
+
+    Xs, copies, A, Bk, A1, B1, scale = models_and_copies(s.params, jnp.asarray(s.weights))
+    for i, xs in enumerate(copies):
         np.testing.assert_allclose(Xs[:, 12 * i:12 * (i + 1)], xs, rtol=0, atol=1e-12)
-    A, Bk = ens.jacobians(Xs[5], us[5])
-    p1 = jax.tree.map(lambda v: v[1], s.params)
-    A1, B1 = jax.jacfwd(lambda x, u: jaxdp.integrate.rk4_step(x, u, h, p1), (0, 1))(
-        Xs[5, 12:24], us[5])
     np.testing.assert_allclose(A[12:24, 12:24], A1, atol=1e-12)
     np.testing.assert_allclose(Bk[12:24], B1, atol=1e-12)
     assert float(jnp.abs(A[:12, 12:]).max()) == 0.0  # block-diagonal
-    np.testing.assert_allclose(ens.scale, np.repeat(np.sqrt(s.weights), 12))
+    np.testing.assert_allclose(scale, np.repeat(np.sqrt(s.weights), 12))
 
 
 def test_sensitivity_model_propagates_the_derivative_of_the_state():
