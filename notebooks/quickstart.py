@@ -89,12 +89,15 @@ fig
 # %% [markdown]
 # ## tf is a traced value
 # Changing tf reuses the compiled planner, and the plan is differentiable in tf:
-# here the gradient of the terminal sway of a short LNT plan.
+# here the derivative of the terminal sway of a short LNT plan, in forward mode
+# (`jax.jvp`: one input, as the minimum-tf search takes it; `jax.grad` gives the
+# same number and compiles for a few times longer).
 
 # %%
 cfg = jaxdp.PlannerConfig(steps=100, method="lnt")
 sway_at_tf = lambda tf: jax.numpy.sum(jaxdp.plan(m._replace(tf=tf), params, cfg).xs[-1, 8:] ** 2)
-print("d(terminal sway^2)/d(tf) at 3.5 s:", float(jax.grad(sway_at_tf)(3.5)))
+_, slope = jax.jvp(sway_at_tf, (3.5,), (1.0,))
+print("d(terminal sway^2)/d(tf) at 3.5 s:", float(slope))
 
 # %% [markdown]
 # ## In the simulator: MuJoCo with 60 Hz servo commands

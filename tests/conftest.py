@@ -11,6 +11,17 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+# The files that take longest (mostly compilation), longest first. pytest-xdist hands out
+# whole files in collection order (--dist loadfile --no-loadscope-reorder, pyproject.toml), so
+# these start early and the short files fill in at the end on whichever worker is free.
+SLOW_FILES = ("test_notebooks.py", "test_robust.py", "test_planner.py", "test_cli.py",
+              "test_tfsearch.py", "test_controlled.py", "test_replan.py", "test_sweep_batch.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(SLOW_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FILES)))  # stable
+
 
 @pytest.fixture(scope="session")
 def run_on_host_devices():

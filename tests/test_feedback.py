@@ -52,8 +52,9 @@ def test_gains_minimise_the_tracking_cost_of_the_linearization():
         return running + 0.5 * weights.terminal * x[-1] @ x[-1]
 
     z = jnp.zeros(steps * 4)
-    H = jax.hessian(cost)(z)
-    dense = -jnp.linalg.solve(H, jax.grad(cost)(z)).reshape(steps, 4)
+    # jitted: one compilation instead of one for every operation of the Hessian's rollouts
+    H, g = jax.jit(lambda z: (jax.hessian(cost)(z), jax.grad(cost)(z)))(z)
+    dense = -jnp.linalg.solve(H, g).reshape(steps, 4)
 
     def feedback(x, k):
         du = K[k] @ x

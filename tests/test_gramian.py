@@ -83,13 +83,21 @@ def test_suffix_products_parallel_equals_sequential_and_loop():
     np.testing.assert_allclose(par, seq, rtol=1e-11, atol=1e-12)
 
 
-def _maneuver_problem(name):
-    cfg = PlannerConfig(method="lnt").validate()
-    params = jaxdp.CraneParams()
-    m = jaxdp.maneuver(name)
-    h, x0, ubar, xbar = _nominal(m, params, cfg)
+LNT = PlannerConfig(method="lnt").validate()
+
+
+@jax.jit  # one compilation for every maneuver (eagerly, every operation compiles on its own)
+def _linearized(m, params):
+    h, x0, ubar, xbar = _nominal(m, params, LNT)
     A, B = linearize(xbar, ubar, h, params)
-    return A, B, xbar[-1] - goal_state(m), h, cfg.penalty
+    return A, B, xbar[-1] - goal_state(m), h
+
+
+def _maneuver_problem(name):
+    return *_linearized(jaxdp.maneuver(name), jaxdp.CraneParams()), LNT.penalty
+
+
+_solve = jax.jit(solve_terminal_lq, static_argnames=("parallel",))
 
 
 @pytest.mark.parametrize("name", ["A", "C"])
@@ -97,11 +105,11 @@ def test_gramian_is_accurate_in_float32_where_riccati_is_not_needed(name):
     """The planner's LNT correction at p = 1e6, h = 0.01 s (p / w = 1e8) in float32 agrees
     with float64 to 1e-4 of its size (the Riccati recursion loses it: jaxdp README)."""
     A, B, e, h, p = _maneuver_problem(name)
-    ref = solve_terminal_lq(A, B, jnp.zeros((A.shape[0], 4)), e, h, p).v
+    ref = _solve(A, B, jnp.zeros((A.shape[0], 4)), e, h, p).v
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     for parallel in (False, True):
-        v32 = solve_terminal_lq(f32(A), f32(B), jnp.zeros((A.shape[0], 4), jnp.float32),
-                                f32(e), f32(h), p, parallel=parallel).v
+        v32 = _solve(f32(A), f32(B), jnp.zeros((A.shape[0], 4), jnp.float32), f32(e), f32(h),
+                     p, parallel=parallel).v
         assert v32.dtype == jnp.float32
         rel = float(jnp.max(jnp.abs(v32 - ref)) / jnp.max(jnp.abs(ref)))
         assert rel < 1e-4, rel
