@@ -275,10 +275,10 @@ def test_minimum_tf_search_finds_the_shortest_robust_maneuver():
     r = search(B, s, config, settings, check_dt=0.02)
     assert int(r.status) == 0, r.status
     tf_min = float(r.tf_min)
-    # the single-model tf_min: three samples at the design payload plan the single-model plan
-    # (test_coincident_samples_give_the_single_model_plan)
-    single = search(B, jaxdp.parameter_range(P, count=3, m=(P.m, P.m)), config, settings,
-                    check_dt=0.02)
+    # the single-model tf_min: the design payload in each of the samples, whose plan is the
+    # single-model plan (test_coincident_samples_give_the_single_model_plan)
+    same = robust.ParameterSamples(s.params._replace(m=np.full(3, P.m)), s.weights, s.varying)
+    single = search(B, same, config, settings, check_dt=0.02)
     assert tf_min > float(single.tf_min)  # robustness costs time
 
     def feasible_on_every_sample(tf):

@@ -102,8 +102,7 @@ def test_a_failing_case_is_flagged_and_does_not_poison_the_batch(cases, batch):
     tf = np.asarray(cases.maneuver.tf).copy()
     tf[1] = 0.02  # an impossible maneuver: the simulation blows up
     bad = Scenarios(cases.maneuver._replace(tf=jnp.asarray(tf)), cases.payload_mass)
-    # keep_plans as the fixture's batch: the same compiled chunk
-    r = plan_batch(bad, CFG, chunk_size=6, keep_plans=True, progress=False)
+    r = plan_batch(bad, CFG, chunk_size=6, progress=False)
     assert r.status[1] != 0 and not r.ok[1]
     assert STATUS[int(r.status[1])] in ("plan not finite", "simulation not finite")
     keep = np.arange(6) != 1

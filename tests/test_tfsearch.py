@@ -163,17 +163,17 @@ def test_status_codes_on_contrived_cases(search):
     # (the compiled batch search of the fixture is reused: params are traced)
     sub = Check.with_step(1e-3, float(np.max(search.bounds.upper)), SEARCH_STEPS)
     cases = jax.tree.map(np.asarray, ABC)
-    # the arrays as search_tf_batch passes them (on its mesh): no recompile
-    on_mesh = lambda tree: shard(tree, batch_mesh())
+    # called as search_tf_batch calls it (the cases on its mesh, form positional): no recompile
+    chunk = lambda m, mass, params: T._search_chunk(*shard((m, mass), batch_mesh()), params, LNT,
+                                                    SETTINGS, sub, "samples")
     slow = P._replace(velocity_limit=(P.velocity_limit[0], 1e-4, *P.velocity_limit[2:]))
-    r = T._search_chunk(*on_mesh((cases.maneuver, cases.payload_mass)), slow, LNT, SETTINGS,
-                        sub)
+    r = chunk(cases.maneuver, cases.payload_mass, slow)
     assert list(np.asarray(r.status)) == [1, 1, 1] and np.all(np.isnan(r.tf_min))
     np.testing.assert_allclose(r.bounds.upper, SETTINGS.tf_range[1])
     # a NaN start (validation bypassed, as under jit): not finite; its neighbours unharmed
     bad = cases.maneuver._replace(q0=cases.maneuver.q0.copy())
     bad.q0[1, 0] = np.nan
-    out = T._search_chunk(*on_mesh((bad, cases.payload_mass)), P, LNT, SETTINGS, sub)
+    out = chunk(bad, cases.payload_mass, P)
     assert list(np.asarray(out.status)) == [0, 3, 1]
     assert float(out.tf_min[0]) == pytest.approx(float(search.tf_min[0]), rel=1e-10)
     with pytest.raises(ValueError, match="q0"):

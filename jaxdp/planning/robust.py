@@ -299,9 +299,9 @@ def plan_robust(maneuver: Maneuver, samples: ParameterSamples,
     Examples:
       >>> import jaxdp
       >>> samples = jaxdp.parameter_range(m=(250.0, 1500.0), count=3)
-      >>> config = jaxdp.PlannerConfig(steps=50, method="lnt")
+      >>> config = jaxdp.PlannerConfig(steps=30, method="lnt")
       >>> jaxdp.plan_robust(jaxdp.maneuver("B"), samples, config).xs.shape
-      (3, 51, 12)
+      (3, 31, 12)
     """
     config = PlannerConfig(*config).validate()
     validation.choice("form", form, FORMS)
