@@ -3,10 +3,11 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxdp
 from jaxdp.model.dynamics import sway_accelerations
-from jaxdp.model.kinematics import grapple_positions
+from jaxdp.model.kinematics import dh_chain, grapple_positions
 from jaxdp.model.params import CraneParams
 
 P = CraneParams()
@@ -21,36 +22,63 @@ def lagrangian(q, qd, s, sd, params):
     return T - V
 
 
+def damped_angles(q, s, params):
+    """The angles the two dampers act on, from the geometry alone: th5's damper turns with
+    the angle of the grapple's first link in the slew plane, measured from F_C1 (the paper,
+    hinge_coupling 0) or from the boom's last link (a hinge fixed to the boom tip, coupling
+    1), each angle read with atan2 from the link's direction (m0 from the boom tip) and the
+    telescope's (the z axis of the DH chain's last frame, the general product); th6's damper
+    turns with th6 relative to F_G5."""
+    frames = dh_chain(q, params)
+    tip, telescope = frames[-1][:3, 3], frames[-1][:3, 2]
+    link = grapple_positions(q, s[0], s[1], params)[0] - tip
+    radial = jnp.stack([jnp.cos(q[0]), jnp.sin(q[0]), jnp.zeros_like(q[0])])
+    up = jnp.array([0.0, 0.0, 1.0])
+    in_plane = lambda v: jnp.arctan2(v @ radial, -(v @ up))  # 0 hanging, + towards +x_C1
+    return jnp.stack([in_plane(link) - params.hinge_coupling * in_plane(telescope), s[1]])
+
+
 def euler_lagrange_accelerations(x, u, params):
-    """Solve d/dt dL/dsd - dL/ds = -b sd for sdd, with d/dt expanded by the chain rule."""
+    """Solve d/dt dL/dsd - dL/ds = Q for sdd, with d/dt expanded by the chain rule and the
+    damping forces Q = -dD/dsd of the Rayleigh function D = (1/2) sum_i b_i (d/dt a_i)^2 of
+    the `damped_angles` a."""
     q, qd = x[jnp.array([0, 2, 4, 6])], x[jnp.array([1, 3, 5, 7])]
     s, sd = x[jnp.array([8, 10])], x[jnp.array([9, 11])]
     dL_dsd = jax.grad(lagrangian, argnums=3)
     M = jax.jacfwd(dL_dsd, argnums=3)(q, qd, s, sd, params)
+
+    def rayleigh(sd_):
+        _, rates = jax.jvp(lambda q_, s_: damped_angles(q_, s_, params), (q, s), (qd, sd_))
+        return 0.5 * jnp.array([params.b5, params.b6]) @ rates**2
+
     rhs = (
         jax.grad(lagrangian, argnums=2)(q, qd, s, sd, params)
         - jax.jacfwd(dL_dsd, argnums=2)(q, qd, s, sd, params) @ sd
         - jax.jacfwd(dL_dsd, argnums=0)(q, qd, s, sd, params) @ qd
         - jax.jacfwd(dL_dsd, argnums=1)(q, qd, s, sd, params) @ u
-        - jnp.array([params.b5, params.b6]) * sd
+        - jax.grad(rayleigh)(sd)
     )
     return jnp.linalg.solve(M, rhs)
 
 
-def test_eqs_10_11_equal_euler_lagrange():
+@pytest.mark.parametrize("hinge", ["paper", "physical"])
+def test_eqs_10_11_equal_euler_lagrange(hinge):
     keys = jax.random.split(jax.random.PRNGKey(1), 40)
-    params = P._replace(m=800.0, b5=150.0)
-    # jitted: one compilation each instead of dispatching every operation of the second-order
-    # derivatives for each of the 40 states
-    paper_fn = jax.jit(lambda x, u: jnp.stack(sway_accelerations(x, u, params)))
-    lagr_fn = jax.jit(lambda x, u: euler_lagrange_accelerations(x, u, params))
+    params = P._replace(m=800.0, b5=150.0).with_hinge(hinge)
+    assert params.hinge_coupling == {"paper": 0.0, "physical": 1.0}[hinge]
     for k in keys:
         k1, k2 = jax.random.split(k)
         x = 1.5 * jax.random.normal(k1, (12,))
         u = 2.0 * jax.random.normal(k2, (4,))
-        paper = paper_fn(x, u)
-        lagr = lagr_fn(x, u)
+        paper = _paper_fn(x, u, params)
+        lagr = _lagrange_fn(x, u, params)
         np.testing.assert_allclose(paper, lagr, rtol=1e-10, atol=1e-10)
+
+
+# jitted, the parameters an argument: one compilation each for both hinges, instead of
+# dispatching every operation of the second-order derivatives for each of the 40 states
+_paper_fn = jax.jit(lambda x, u, p: jnp.stack(sway_accelerations(x, u, p)))
+_lagrange_fn = jax.jit(euler_lagrange_accelerations)
 
 
 def test_small_angle_pendulum_frequency():
