@@ -1,5 +1,6 @@
-"""The README's Python example runs as written, its first lines give the two commands, it stays
-short and for users, and its relative links point to files that exist."""
+"""The README's Python example runs as written and prints the values its comments give, its
+first lines give the two commands, it stays short and for users, and its relative links point
+to files that exist."""
 
 import pathlib
 import re
@@ -23,12 +24,26 @@ FORBIDDEN = [
 ]
 
 
-def test_readme_python_example_runs(capsys):
+def numbers(line: str) -> list[float]:
+    return [float(v) for v in re.findall(r"[-+]?\d+\.?\d*(?:e[-+]?\d+)?", line)]
+
+
+def test_readme_python_example_runs_and_prints_what_it_says(capsys):
     text = README.read_text()
     block = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     exec(compile(block, "README.md", "exec"), {})
-    out = capsys.readouterr().out
-    assert "ratio to the quintic" in out
+    printed = capsys.readouterr().out
+    out = {line.split(":")[0]: line.split(":", 1)[1] for line in printed.splitlines()
+           if ":" in line}
+    # maneuver C, N = 350, the 1 ms check: "about 1e-5" deg, "about 1e-6" of the quintic, as
+    # the comments say; the ratio inside the headline table's range for A, B, C (0.7e-6 to
+    # 2.1e-6 of the quintic, th5 and th6, to the digit shown)
+    sway = numbers(out["residual sway [deg]"])
+    ratio = numbers(out["ratio to the quintic"])
+    assert len(sway) == len(ratio) == 2, out
+    assert all(3e-6 < v < 3e-5 for v in sway), sway
+    assert all(0.65e-6 <= v < 2.15e-6 for v in ratio), ratio
+    assert re.search(r"tf = 3.2 s planned in \d+\.\d{3} s", printed), printed
 
 
 def test_readme_starts_with_setup_and_test_commands():
