@@ -13,8 +13,9 @@ execution (`jaxdp.simulator.execute`) and sweeps (`jaxdp.fleet.run_sweep`). It
 * shows a progress bar over the chunks (tqdm on stderr): progress is reported from the host
   between chunks, never from inside a vmapped computation;
 * optionally keeps each finished chunk in a `ChunkStore` (one ``.npz`` file a chunk, written
-  whole or not at all), so that a run interrupted at any point resumes at the first missing
-  chunk and loses nothing.
+  whole or not at all, recording what it holds), so that a run interrupted at any point
+  resumes and loses nothing: the chunks found are verified and kept, the missing or invalid
+  ones computed.
 
 Multi-host runs: call `jax.distributed.initialize()` on every host first, then pass
 ``devices=jax.devices()`` (all hosts' devices): each chunk is then one global array over all
@@ -23,6 +24,8 @@ of them; every host runs the same program on the same cases.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import sys
 from collections.abc import Callable
@@ -32,11 +35,15 @@ import jax
 import numpy as np
 
 from . import validation
-from .io import write_npz_atomic
+from .io import remove_temporaries, write_npz_atomic
 
 __all__ = [
     "Chunking",
     "ChunkStore",
+    "ChunkInvalid",
+    "CHUNK_FORMAT",
+    "array_checksum",
+    "provenance",
     "batch_mesh",
     "chunking",
     "take",
@@ -45,6 +52,7 @@ __all__ = [
     "progress_bar",
     "map_chunks",
     "free_memory_bytes",
+    "host_memory_bytes",
     "chunk_for_memory",
 ]
 
@@ -117,9 +125,13 @@ def free_memory_bytes(device) -> int:
         stats = None
     if stats and "bytes_limit" in stats:
         return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
-    avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     peers = [d for d in jax.local_devices() if d.platform == device.platform]
-    return int(avail) // max(1, len(peers))
+    return host_memory_bytes() // max(1, len(peers))
+
+
+def host_memory_bytes() -> int:
+    """The host's available physical memory [bytes]."""
+    return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
 
 
 def chunk_for_memory(bytes_per_case: float, budget_bytes: float, n_dev: int, batch: int,
@@ -156,44 +168,200 @@ def progress_bar(total: int, enabled: bool, desc: str, unit: str = "chunk"):
     return tqdm(total=total, unit=unit, desc=desc, file=sys.stderr, dynamic_ncols=True)
 
 
+#: The version of a chunk file's record (the ``record`` entry of each file); files without a
+#: record were written by older versions of jaxdp.
+CHUNK_FORMAT = 2
+
+#: Names a chunk's arrays must not use (the file's own entries).
+_CHUNK_RESERVED = ("lo", "hi", "record")
+
+#: `ChunkStore.scan` names at most this many rejected files one by one.
+_WARN_FILES = 5
+
+
+class ChunkInvalid(ValueError):
+    """A chunk file that is not the chunk it should be: unreadable (truncated, garbage),
+    without a record (older jaxdp), another index's or another run's, or with arrays that do
+    not match their checksum. `path` is the file, `reason` says what is wrong."""
+
+    def __init__(self, path: str, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path, self.reason = path, reason
+
+
+def array_checksum(arrays: dict) -> str:
+    """SHA-256 of a flat dict of arrays: each array's name, dtype, shape and bytes, in the
+    order of the names (hex)."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(repr((name, a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def provenance() -> dict:
+    """What computed a chunk: the jaxdp and JAX versions and the platform (the first device's
+    platform and kind, and the device count)."""
+    from ._version import __version__
+
+    dev = jax.devices()[0]
+    return {"jaxdp_version": __version__, "jax_version": jax.__version__,
+            "platform": f"{dev.platform} ({dev.device_kind}) x {jax.device_count()}"}
+
+
+def _warn(message: str) -> None:
+    print(f"jaxdp: warning: {message}", file=sys.stderr, flush=True)
+
+
 class ChunkStore:
     """A folder of finished chunks, ``chunk_NNNNNN.npz``, for resumable runs.
 
     Each file holds one chunk's arrays (a flat dict of NumPy arrays, leading axis the chunk's
-    cases) and its bounds ``lo`` and ``hi``; it is written to a temporary file and renamed
-    (`jaxdp.io.write_npz_atomic`), so a file is whole or absent. `done` counts the chunks
-    present from the first on; a resumed run continues there.
+    cases), its bounds ``lo`` and ``hi``, and a ``record`` (a JSON string): the chunk's index
+    and bounds, the run's identity `run_id` (a hash of the settings that determine the
+    results), a checksum of the arrays (`array_checksum`), and the jaxdp and JAX versions and
+    the platform that computed it (`provenance`). It is written to a temporary file and renamed
+    (`jaxdp.io.write_npz_atomic`), so a file is whole or absent.
+
+    `scan` reads and verifies the files present: a chunk that cannot be read (truncated,
+    garbage), has no record (older jaxdp), is another index's (a copy), another run's (another
+    `run_id`, or other bounds) or does not match its checksum is reported with its file name
+    (`warn`) and left out, so that it is computed again and never used; chunks computed by
+    another jaxdp or JAX version or on another platform are kept, with one warning.
+
+    Args:
+      folder: the folder (created on the first write).
+      run_id: the run's identity, recorded in each chunk and required of the chunks read; None
+        checks no identity (the index, bounds and checksum still are).
+      warn: called with each warning (str); default one ``jaxdp: warning: ...`` line on stderr.
     """
 
     FORMAT = "chunk_{:06d}.npz"
 
-    def __init__(self, folder: str):
+    def __init__(self, folder: str, run_id: str | None = None, warn: Callable | None = None):
         self.folder = os.fspath(folder)
+        self.run_id = run_id
+        self.warn = _warn if warn is None else warn
+        #: The files `scan` rejected (names), in order.
+        self.rejected: list[str] = []
+        self._scanned = None
+        self._records: dict = {}  # the records of the chunks read, by index
 
     def path(self, c: int) -> str:
         return os.path.join(self.folder, self.FORMAT.format(c))
 
     def done(self, count: int) -> int:
-        """How many chunks, from the first on, are present (of `count`)."""
+        """How many chunk files, from the first on, are present (of `count`; not verified:
+        `scan` verifies them)."""
         n = 0
         while n < count and os.path.isfile(self.path(n)):
             n += 1
         return n
 
     def write(self, c: int, lo: int, hi: int, arrays: dict) -> None:
+        """Keep chunk c (cases [lo, hi)): its arrays and its record."""
+        clash = sorted(set(arrays) & set(_CHUNK_RESERVED))
+        if clash:
+            raise ValueError(f"a chunk's arrays must not use the names {clash}")
+        arrays = {k: np.asarray(v) for k, v in arrays.items()}
+        record = {"format": CHUNK_FORMAT, "index": int(c), "lo": int(lo), "hi": int(hi),
+                  "run_id": self.run_id, "checksum": array_checksum(arrays), **provenance()}
         os.makedirs(self.folder, exist_ok=True)
-        write_npz_atomic(self.path(c), lo=lo, hi=hi, **arrays)
+        write_npz_atomic(self.path(c), lo=lo, hi=hi, record=np.asarray(json.dumps(record)),
+                         **arrays)
+
+    def _load(self, c: int) -> tuple[dict, dict | None]:
+        path = self.path(c)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+            lo, hi = int(arrays.pop("lo")), int(arrays.pop("hi"))
+            record = arrays.pop("record", None)
+            record = None if record is None else json.loads(str(record))
+            if record is not None and not isinstance(record, dict):
+                raise ValueError("its record is not a JSON object")
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # zipfile, numpy, JSON: any of them means an unreadable file
+            raise ChunkInvalid(path, f"unreadable ({type(e).__name__}: {e})") from None
+        return {"lo": lo, "hi": hi, **arrays}, record
 
     def read(self, c: int, lo: int | None = None, hi: int | None = None) -> dict:
-        """Chunk c's arrays; with `lo`, `hi` given, its stored bounds must be these."""
+        """Chunk c's arrays, verified (its record, index, run, checksum; with `lo`, `hi` given,
+        its bounds must be these). Raises `ChunkInvalid` naming the file."""
+        arrays, record = self._load(c)
         path = self.path(c)
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        stored = (int(arrays.pop("lo")), int(arrays.pop("hi")))
+        stored = (arrays.pop("lo"), arrays.pop("hi"))
+        if record is None:
+            raise ChunkInvalid(path, "written by an older jaxdp, without the record of what it "
+                               "holds")
+        if record.get("index") != c:
+            other = record.get("index")
+            raise ChunkInvalid(path, f"holds chunk {other} (a copy of "
+                               f"{self.FORMAT.format(other) if isinstance(other, int) else '?'}"
+                               f"), not chunk {c}")
+        if self.run_id is not None and record.get("run_id") != self.run_id:
+            raise ChunkInvalid(path, f"belongs to another run (settings hash "
+                               f"{record.get('run_id')}, this run's {self.run_id})")
+        if (record.get("lo"), record.get("hi")) != stored:
+            raise ChunkInvalid(path, "its bounds do not match its record (altered)")
         if lo is not None and stored != (lo, hi):
-            raise ValueError(f"{path} holds cases {stored[0]}..{stored[1]}, not {lo}..{hi}: "
-                             "it belongs to another run")
+            raise ChunkInvalid(path, f"holds cases {stored[0]}..{stored[1]}, not {lo}..{hi}: "
+                               "it belongs to another run")
+        if record.get("checksum") != array_checksum(arrays):
+            raise ChunkInvalid(path, "its arrays do not match their checksum (damaged or "
+                               "altered)")
+        rows = {np.shape(v)[0] if np.ndim(v) else None for v in arrays.values()}
+        if rows - {stored[1] - stored[0]}:
+            raise ChunkInvalid(path, f"its arrays do not hold {stored[1] - stored[0]} cases")
+        self._records[c] = record
         return arrays
+
+    def scan(self, plan: Chunking) -> dict[int, dict]:
+        """The verified chunks of `plan` present in the folder, {index: arrays}: leftover
+        temporary files are removed first, each invalid file is warned about by name (and
+        listed in `rejected`), never returned; a difference of versions or platform from this
+        process's is warned about once. The answer is kept: a second call for the same plan
+        reads nothing."""
+        if self._scanned is not None and self._scanned[0] == plan:
+            return dict(self._scanned[1])
+        remove_temporaries(self.folder, "chunk_*.npz")
+        kept, rejected = {}, []
+        for c in range(plan.count):
+            if not os.path.lexists(self.path(c)):
+                continue
+            try:
+                kept[c] = self.read(c, *plan.bounds(c))
+            except FileNotFoundError:
+                continue
+            except ChunkInvalid as e:
+                rejected.append(e)
+        for e in rejected[:_WARN_FILES]:
+            self.warn(f"{e.path}: {e.reason}; not used, its cases are computed again")
+        if len(rejected) > _WARN_FILES:
+            self.warn(f"... and {len(rejected) - _WARN_FILES} more chunk files in {self.folder} "
+                      "not used, their cases computed again")
+        self.rejected = [os.path.basename(e.path) for e in rejected]
+        self._warn_provenance(kept)
+        self._scanned = (plan, kept)
+        return dict(kept)
+
+    def _warn_provenance(self, kept) -> None:
+        if not kept:
+            return
+        now = provenance()
+        other = {}
+        for c in kept:
+            rec = self._records.get(c, {})
+            for k, v in now.items():
+                if rec.get(k) != v:
+                    other.setdefault(k, set()).add(str(rec.get(k)))
+        if other:
+            was = "; ".join(f"{k.replace('_', ' ')} {', '.join(sorted(v))} (now {now[k]})"
+                            for k, v in other.items())
+            self.warn(f"chunks in {self.folder} were computed with another {was}: they are "
+                      "kept; results may differ from this run's in the last digits")
 
 
 def map_chunks(
@@ -223,7 +391,8 @@ def map_chunks(
         chunk's plans in C MuJoCo, say).
       on_chunk: called as on_chunk(lo, hi, out) after each chunk computed, out the chunk's
         output as NumPy arrays cut to its cases.
-      store: a `ChunkStore`: chunks already in it are read instead of computed, each chunk
+      store: a `ChunkStore`: the valid chunks already in it are read instead of computed
+        (`ChunkStore.scan`: invalid files are warned about and computed again), each chunk
         computed is written to it (fn must then return a flat dict of arrays).
 
     Returns:
@@ -234,10 +403,13 @@ def map_chunks(
     if not leaves:
         raise validation.SettingError("cases", "cases must hold at least one array")
     plan = chunking(int(np.shape(leaves[0])[0]), chunk_size, mesh.devices.size)
-    first = store.done(plan.count) if store is not None else 0
-    parts = [store.read(c, *plan.bounds(c)) for c in range(first)] if first else []
-    bar = progress_bar(plan.count - first, progress, f"{desc} ({plan.size} cases a chunk)")
-    for c in range(first, plan.count):
+    kept = store.scan(plan) if store is not None else {}
+    parts = []
+    bar = progress_bar(plan.count - len(kept), progress, f"{desc} ({plan.size} cases a chunk)")
+    for c in range(plan.count):
+        if c in kept:
+            parts.append(kept.pop(c))
+            continue
         lo, hi = plan.bounds(c)
         chunk = shard(jax.tree.map(np.asarray, take(cases, plan.index(c))), mesh)
         out = jax.tree.map(lambda v: np.asarray(v)[: hi - lo], fn(chunk))

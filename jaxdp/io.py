@@ -1,9 +1,14 @@
 """Files: planned trajectories written and read back, and the atomic writes every file uses.
 
 Every file jaxdp writes goes through `write_atomic`: the content is written to a new
-temporary file in the destination's folder (created exclusively, an unpredictable name),
-flushed to disk, and renamed over the destination, so a file is either whole or absent, even
-when the process is killed or the disk fills.
+temporary file in the destination's folder (``.<name>.<random>.tmp``, created exclusively by
+`tempfile.mkstemp`, so a symlink planted at that name is never followed), flushed to disk
+(fsync), and renamed over the destination, so a file is either whole or absent, even when the
+process is killed or the disk fills. A failed write removes its temporary file and raises
+`WriteError` (an `OSError` naming the file); a killed process may leave one, which
+`remove_temporaries` clears (the commands and `jaxdp.batching.ChunkStore` call it before they
+write into a folder again). The rename replaces a symlink at the destination itself, never the
+file it points to.
 
 A plan is stored twice, side by side:
 
@@ -28,9 +33,12 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import fnmatch
 import io
 import json
 import os
+import re
 import tempfile
 from collections.abc import Callable, Mapping
 from typing import NamedTuple
@@ -48,6 +56,8 @@ __all__ = [
     "read_plan",
     "read_csv",
     "write_atomic",
+    "WriteError",
+    "remove_temporaries",
     "write_npz_atomic",
     "write_text_atomic",
     "write_json_atomic",
@@ -87,23 +97,53 @@ class SavedPlan(NamedTuple):
     arrays: dict
 
 
+class WriteError(OSError):
+    """A file could not be written (`write_atomic`): the message names the file and the
+    reason ("No space left on device", "Permission denied", ...); `errno` and `filename` are
+    those of the failure. Nothing is left at the destination's name but what was there."""
+
+    def __str__(self) -> str:
+        return f"cannot write {self.filename}: {self.strerror}"
+
+
+def _file_mode() -> int:
+    """The mode a new file gets from open(): 0o666 less the process's umask (mkstemp alone
+    would give 0o600)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_atomic(path, write: Callable) -> str:
     """Write a file whole or not at all: `write(f)` fills a binary file object, which is a new
-    temporary file in the folder of `path` (created exclusively), synced and renamed to
-    `path`. The folder must exist. Returns `path`."""
+    temporary file in the folder of `path` (``.<name>.<random>.tmp``, created exclusively:
+    never through a symlink), synced and renamed to `path` (a symlink at `path` is replaced, its
+    target untouched). The folder must exist. The file gets the usual mode (0o666 less the
+    umask). Returns `path`.
+
+    Raises:
+      WriteError: the write failed (disk full, permission denied, a missing folder, ...); the
+        temporary file is removed and `path` is as it was.
+    """
     path = os.fspath(path)
     folder = os.path.dirname(path) or "."
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp",
-                               dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp",
+                                   dir=folder)
+    except OSError as e:
+        raise WriteError(e.errno, e.strerror or str(e), path) from e
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), _file_mode())
             write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and not isinstance(e, WriteError):
+            raise WriteError(e.errno or errno.EIO, e.strerror or str(e), path) from e
         raise
     with contextlib.suppress(OSError):  # the rename itself, on file systems that allow it
         dir_fd = os.open(folder, os.O_RDONLY)
@@ -112,6 +152,36 @@ def write_atomic(path, write: Callable) -> str:
         finally:
             os.close(dir_fd)
     return path
+
+
+#: A temporary file of `write_atomic` (``.<name>.<8 random characters>.tmp``), and the
+#: ``<name>.tmp<PID>`` of older versions.
+_TEMPORARY = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$|^(?P<old>.+)\.tmp[0-9]+$")
+
+
+def remove_temporaries(folder, patterns=("*",)) -> list[str]:
+    """Remove the temporary files `write_atomic` left in `folder` (a process killed while
+    writing) for the destinations whose names match one of `patterns` (globs, or one glob;
+    default all); returns the names removed. Only regular files and symlinks are removed (the
+    links themselves, never followed); a missing folder holds none."""
+    folder = os.fspath(folder)
+    patterns = (patterns,) if isinstance(patterns, str) else tuple(patterns)
+    try:
+        entries = list(os.scandir(folder))
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+    removed = []
+    for entry in entries:
+        m = _TEMPORARY.match(entry.name)
+        name = m and (m.group("name") or m.group("old"))
+        if m is None or not any(fnmatch.fnmatchcase(name, p) for p in patterns):
+            continue
+        if entry.is_dir(follow_symlinks=False):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(entry.path)
+            removed.append(entry.name)
+    return sorted(removed)
 
 
 def write_npz_atomic(path, **arrays) -> str:

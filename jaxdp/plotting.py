@@ -112,13 +112,16 @@ def _finish(fig, path, title):
 
 
 def save_figure(fig: Figure, path, dpi: int = 130) -> str:
-    """Write `fig` to `path` (format from the suffix), creating the folder; returns the path."""
+    """Write `fig` to `path` (format from the suffix, default png), creating the folder, whole
+    or not at all (`jaxdp.io.write_atomic`); returns the path."""
+    from .io import write_atomic
+
     path = os.fspath(path)
     folder = os.path.dirname(path)
     if folder:
         os.makedirs(folder, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    return path
+    fmt = os.path.splitext(path)[1][1:].lower() or "png"
+    return write_atomic(path, lambda f: fig.savefig(f, format=fmt, dpi=dpi))
 
 
 def plot_sway(

@@ -3,12 +3,15 @@
 Every setting is checked once, by the library value it becomes (`PlannerConfig.validate`,
 `validate_maneuver`, `SafetyBounds.validate`, ...), which raises a `SettingError` naming the
 library's parameter; `flag_for` gives the flag a user typed for it, and `jaxdp.cli.main`
-reports the error with that flag and exit code 2, before any planning work.
+reports the error with that flag and exit code 2, before any planning work. The output paths
+(`check_outputs`) and the memory the work needs (`check_memory`) are checked the same way,
+before any work too.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 
@@ -22,6 +25,10 @@ __all__ = [
     "add_bounds_arguments",
     "add_dtype_argument",
     "check_output_paths",
+    "check_outputs",
+    "check_memory",
+    "add_force_argument",
+    "OUTPUTS",
     "set_precision",
     "planner_config",
     "maneuver_from_args",
@@ -133,6 +140,7 @@ def add_output_arguments(p, default_out: str, *, no_files: bool = True) -> None:
                    help="also write the JSON summary to FILE; '-' writes it to stdout (the table "
                    "then goes to stderr)")
     p.add_argument("--quiet", action="store_true", help="print no table")
+    add_force_argument(p)
 
 
 def add_bounds_arguments(p) -> None:
@@ -211,12 +219,187 @@ def chunk_size_arg(value: str):
 
 
 def check_output_paths(args) -> None:
-    """--out must be a folder (or absent) and --json a file name or '-'."""
+    """--out must be a folder (or absent) and --json a file name or '-' (the checks of
+    `check_outputs` that need no command)."""
     out, js = getattr(args, "out", None), getattr(args, "json", None)
-    if out is not None and os.path.exists(out) and not os.path.isdir(out):
-        raise SettingError("--out", f"--out must be a folder, got the file {out!r}")
-    if js is not None and js != "-" and os.path.isdir(js):
-        raise SettingError("--json", f"--json must be a file name or '-', got the folder {js!r}")
+    if out is not None:
+        _check_folder("--out", out)
+    if js is not None and js != "-":
+        _check_file("--json", js)
+
+
+#: The files each command writes in its output folder (globs).
+OUTPUTS = {
+    "plan": ("trajectory.npz", "trajectory.csv", "sway_joints.png", "summary.json"),
+    "evaluate": ("command*.csv", "simulation.npz", "simulation.csv", "sway_joints.png",
+                 "summary.json"),
+    "sweep": ("meta.json", "chunks", "results.npz", "summary.json", "histograms.png"),
+    "tf-search": ("results.npz", "search_progress.png", "tf_min_vs_distance.png",
+                  "summary.json"),
+}
+
+#: The files only one command writes, the first it writes: they tell whose a folder is.
+_MARKS = {
+    "plan": ("trajectory.npz", "trajectory.csv"),
+    "evaluate": ("command.csv", "simulation.npz", "simulation.csv"),
+    "sweep": ("meta.json", "chunks"),
+    "tf-search": ("search_progress.png", "tf_min_vs_distance.png"),
+}
+
+
+def add_force_argument(p) -> None:
+    """--force: write into an --out folder that holds another command's outputs."""
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it holds another jaxdp command's outputs "
+                   "(refused otherwise; files of the same names are replaced)")
+
+
+def _writable(path: str) -> bool:
+    return os.access(path, os.W_OK | os.X_OK)
+
+
+def _check_folder(flag: str, path: str, subject: str | None = None) -> None:
+    """`path` is a writable folder, or can be created as one (its nearest existing ancestor is
+    a writable folder); `subject` names it in the message (default the flag and the path)."""
+    subject = subject or f"{flag} {path}"
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise SettingError(flag, f"{subject} is a file, not a folder")
+        if not _writable(path):
+            raise SettingError(flag, f"{subject} is not writable (its permissions, or a "
+                               "read-only file system)")
+        return
+    if os.path.lexists(path):
+        raise SettingError(flag, f"{subject} is a broken symlink")
+    up = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(up):
+        up = os.path.dirname(up)
+    if not os.path.isdir(up):
+        raise SettingError(flag, f"{subject} cannot be created: {up} is a file, not a folder")
+    if not _writable(up):
+        raise SettingError(flag, f"{subject} cannot be created: {up} is not writable")
+
+
+def _check_file(flag: str, path: str) -> None:
+    """`path` names a file that can be written (replaced): not a folder, and its folder
+    writable or creatable."""
+    if os.path.isdir(path):
+        raise SettingError(flag, f"{flag} must be a file name or '-', got the folder {path}")
+    if os.path.exists(path) and not os.access(path, os.W_OK):
+        raise SettingError(flag, f"{flag} {path} is not writable")
+    folder = os.path.dirname(os.path.abspath(path))
+    _check_folder(flag, folder, f"{flag} {path}: its folder {os.path.dirname(path) or '.'}")
+
+
+def folder_owners(folder: str) -> set[str]:
+    """The commands whose outputs `folder` holds (by the files only one command writes;
+    "unknown" for a summary.json or figure none can be told from)."""
+    names = set(os.listdir(folder))
+    owners = {cmd for cmd, marks in _MARKS.items() if names & set(marks)}
+    if owners:
+        return owners
+    if "results.npz" in names:  # a sweep writes meta.json before it
+        return {"tf-search"}
+    if "summary.json" in names:
+        try:
+            with open(os.path.join(folder, "summary.json")) as f:
+                command = json.load(f).get("command")
+        except (OSError, ValueError, AttributeError):
+            command = None
+        return {command if command in OUTPUTS else "unknown"}
+    if names & {"sway_joints.png", "histograms.png"}:
+        return {"unknown"}
+    return set()
+
+
+def _matching(folder: str, globs) -> list[str]:
+    import fnmatch
+
+    return sorted(n for n in os.listdir(folder) if any(fnmatch.fnmatchcase(n, g) for g in globs))
+
+
+def check_outputs(args, command: str, outdir: str | None) -> str | None:
+    """Check where `command` will write, before any work (`SettingError` naming the flag:
+    exit code 2): `outdir` (--out or the command's default; None or --no-files: no folder)
+    must be a writable folder or creatable as one, and must not hold another command's outputs
+    (unless --force); --json FILE must be a writable file name. Temporary files left in
+    `outdir` by a killed run of the command are removed. Returns the folder (None without)."""
+    from .. import io
+
+    if getattr(args, "no_files", False):
+        outdir = None
+    check_output_paths(args)
+    if outdir is None:
+        return None
+    _check_folder("--out", outdir)
+    if os.path.isdir(outdir):
+        if not getattr(args, "force", False):
+            others = folder_owners(outdir) - {command}
+            ours = _matching(outdir, OUTPUTS[command])
+            named = sorted(others - {"unknown"})
+            if named or (others and ours):
+                files = _matching(outdir, [g for c in named for g in _MARKS[c]]) or ours
+                whose = (f"the outputs of jaxdp {' and '.join(named)}" if named else
+                         "files that jaxdp " + command + " did not write")
+                raise SettingError("--out", f"--out {outdir} holds {whose} ({', '.join(files)}):"
+                                   f" use another --out, or --force to write into it anyway")
+        io.remove_temporaries(outdir, OUTPUTS[command])
+    return outdir
+
+
+#: Memory one plan takes a DP step, in floats of its dtype: the LQ pass's matrices, the
+#: rollouts and the check (XLA's account of the jitted planner: 1170-1280 floats a step for
+#: lnt, lcsi and iterated; about a seventh of that with --fused). A lower bound: work refused
+#: by `check_memory` cannot fit.
+PLAN_FLOATS_PER_STEP = 1000
+FUSED_FLOATS_PER_STEP = 120
+#: Host memory a case of a sweep or search takes at least [bytes]: its scenario, its results
+#: and their copies when the chunks are joined.
+HOST_BYTES_PER_CASE = 400
+
+
+def _size(b: float) -> str:
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if b >= scale:
+            return f"{b / scale:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def check_memory(config, dtype: str, *, cases: int = 1, chunk=1,
+                 chunk_flag: str = "--chunk-size", cases_flag: str = "--n") -> None:
+    """Refuse, before any work, what cannot fit memory (`SettingError` naming the flag: exit
+    code 2): one plan of `config` (its steps, `PLAN_FLOATS_PER_STEP` floats of `dtype` a step),
+    a chunk of `chunk` plans over the local devices (an int, or "auto": sized to the memory),
+    and `cases` cases on the host (`HOST_BYTES_PER_CASE` each). The estimates are lower
+    bounds, so nothing that fits is refused."""
+    import jax
+
+    from ..batching import free_memory_bytes, host_memory_bytes
+
+    devices = jax.local_devices()
+    free = min(free_memory_bytes(d) for d in devices)
+    where = f"{devices[0].platform}" + (f" ({len(devices)} devices)" if len(devices) > 1 else "")
+    floats = FUSED_FLOATS_PER_STEP if getattr(config, "fused", False) else PLAN_FLOATS_PER_STEP
+    per_step = floats * (8 if dtype == "float64" else 4)
+    per_plan = per_step * config.steps
+    if per_plan > free:
+        raise SettingError("--steps", f"--steps {config.steps} needs at least {_size(per_plan)}"
+                           f" of memory for one plan ({_size(per_step)} a step in {dtype}), and "
+                           f"{_size(free)} are free on the {where}: use fewer --steps")
+    if chunk != "auto":
+        per_device = -(-min(int(chunk), int(cases)) // len(devices))
+        if per_plan * per_device > free:
+            raise SettingError(chunk_flag, f"{chunk_flag} {chunk} at --steps {config.steps} "
+                               f"needs at least {_size(per_plan * per_device)} a device "
+                               f"({per_device} plans of {_size(per_plan)}), and {_size(free)} "
+                               f"are free on the {where}: use a smaller {chunk_flag}"
+                               + (" or 'auto'" if chunk_flag == "--chunk-size" else ""))
+    host = HOST_BYTES_PER_CASE * int(cases)
+    avail = host_memory_bytes()
+    if host > avail:
+        raise SettingError(cases_flag, f"{cases_flag} {cases} needs at least {_size(host)} of "
+                           f"host memory for the cases and their results, and {_size(avail)} are"
+                           " available: run fewer cases at a time")
 
 
 def set_precision(dtype: str):

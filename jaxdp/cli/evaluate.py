@@ -166,7 +166,7 @@ def run(args) -> int:
     gains = ServoGains(bandwidth_hz=(args.bandwidth,) * 4).validate()
     if args.payload is not None:
         check_payload(args.payload)
-    name, m, params, config, custom = setup(args)
+    name, m, params, config, custom = setup(args, "evaluate")
     samples = cli_args.robust_samples(args, params.with_hinge(args.hinge))
     sensor = _sensor(args)
     shaped = None

@@ -20,10 +20,11 @@ from __future__ import annotations
 import argparse
 import os
 
+from ..io import WriteError
 from ..validation import SettingError
 from . import evaluate, plan, sweep, tf_search
 from .args import flag_for
-from .report import EXIT_USAGE, error
+from .report import EXIT_FAILED, EXIT_USAGE, error
 
 __all__ = ["build_parser", "main", "enable_compile_cache", "compile_cache_dir"]
 
@@ -90,3 +91,6 @@ def main(argv=None) -> int:
     except SettingError as e:  # a setting out of its range, named by its flag
         error(e.renamed(flag_for(e.name)).message if not e.name.startswith("-") else e.message)
         return EXIT_USAGE
+    except WriteError as e:  # a file that could not be written (a full disk): none half-written
+        error(f"{e}; the files written before it are whole")
+        return EXIT_FAILED

@@ -105,14 +105,19 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def setup(args):
-    """The validated (name, maneuver, params, config, custom) of plan's and evaluate's options."""
+def setup(args, command: str = "plan"):
+    """The validated (name, maneuver, params, config, custom) of plan's and evaluate's options
+    (`command`), the output paths and the memory a plan needs checked first."""
     from ..model.params import CraneParams
 
-    cli_args.check_output_paths(args)
+    controller = getattr(args, "controller", None)
+    cli_args.check_outputs(args, command, args.out or os.path.join(
+        "out", f"{command}_{args.maneuver}_{args.method}" + (f"_{controller}" if controller
+                                                              else "")))
     dtype = cli_args.set_precision(args.dtype)
     params = CraneParams()
     config = cli_args.planner_config(args)
+    cli_args.check_memory(config, args.dtype)
     name, m, custom = cli_args.maneuver_from_args(args, params, dtype)
     return name, m, params, config, custom
 

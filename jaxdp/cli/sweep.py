@@ -10,6 +10,9 @@ import sys
 from . import args as cli_args
 from .report import EXIT_USAGE, emit, error, files_line, notice
 
+#: The exit code of a sweep interrupted by Ctrl-C (SIGINT; 128 + 2, as shells report it).
+EXIT_INTERRUPTED = 130
+
 __all__ = ["add_parser", "run", "format_sweep_table", "settings_from_args"]
 
 EPILOG = """\
@@ -119,6 +122,7 @@ def add_parser(sub) -> None:
                    help="--controller: the sample's age in 60 Hz ticks, >= 0 (default 1)")
     w.add_argument("--out", metavar="DIR", default=None,
                    help="folder (default out/sweep_<N>_seed<SEED>); rerun on it to resume")
+    cli_args.add_force_argument(w)
     w.add_argument("--json", metavar="FILE", default=None,
                    help="also write the summary JSON to FILE ('-' = stdout)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -154,9 +158,11 @@ def run(args) -> int:
     from ..fleet.sweep import SweepMismatch, run_sweep
 
     settings = settings_from_args(args)
-    cli_args.check_output_paths(args)
+    out = cli_args.check_outputs(args, "sweep", args.out or os.path.join(
+        "out", f"sweep_{args.n}_seed{args.seed}"))
     cli_args.set_precision(settings.dtype)
-    out = args.out or os.path.join("out", f"sweep_{args.n}_seed{args.seed}")
+    cli_args.check_memory(settings.planner, settings.dtype, cases=settings.scenarios.n,
+                          chunk=settings.chunk_size)
     log = lambda *a: print(*a, file=sys.stderr)
     notice(args, f"jaxdp sweep: {settings.scenarios.n} maneuvers, {settings.planner.method}, "
            f"N = {settings.planner.steps}: compiling the planner on the first chunk")
@@ -165,6 +171,10 @@ def run(args) -> int:
     except SweepMismatch as e:
         error(str(e))
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        error(f"interrupted: the chunks finished are kept in {out}; run the same command again "
+              "to resume")
+        return EXIT_INTERRUPTED
     return emit(args, summary, format_sweep_table)
 
 

@@ -122,6 +122,7 @@ def add_parser(sub) -> None:
                    help="folder for the files (default out/tf_search_<A-B-C> or "
                    "out/tf_search_<N>_seed<SEED>)")
     t.add_argument("--no-files", action="store_true", help="write no files (except --json FILE)")
+    cli_args.add_force_argument(t)
     t.add_argument("--json", metavar="FILE", default=None,
                    help="also write the JSON summary to FILE; '-' writes it to stdout (the "
                    "table then goes to stderr)")
@@ -148,8 +149,12 @@ def setup(args):
     settings = settings.validate()
     integer("chunk_size", args.chunk_size, 1)
     check_dt = validate_check_dt(args.check_dt)
-    cli_args.check_output_paths(args)
+    default = ("tf_search_" + "-".join(dict.fromkeys(args.maneuver)) if random is None
+               else f"tf_search_{args.n}_seed{args.seed}")
+    cli_args.check_outputs(args, "tf-search", args.out or os.path.join("out", default))
     dtype = cli_args.set_precision(args.dtype)
+    cli_args.check_memory(config, args.dtype, cases=args.n or len(args.maneuver),
+                          chunk=args.chunk_size)
     import jax.numpy as jnp
 
     if random is None:

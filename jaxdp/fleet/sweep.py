@@ -5,10 +5,14 @@ as it goes.
 chunk by chunk on the batching engine (`jaxdp.batching.map_chunks`, the chunk function of
 `jaxdp.fleet.plan_batch`) and keeps each chunk in a `jaxdp.batching.ChunkStore`
 (`chunks/chunk_NNNNNN.npz`, each written whole or not at all) as soon as it is done.
-`meta.json` records the settings. Run again on the same folder with the same settings, an
-interrupted sweep resumes at the first missing chunk and loses nothing; different settings
-are refused (`SweepMismatch`, a clear error, not a silent mix). At the end: `results.npz`
-(scenarios and per-case results of all chunks), `summary.json` and `histograms.png`.
+`meta.json` records the settings and their hash (`settings_hash`), which every chunk records
+too. Run again on the same folder with the same settings, an interrupted sweep resumes and
+loses nothing: leftover temporary files are removed, the chunks present are verified
+(`jaxdp.batching.ChunkStore.scan`: index, bounds, settings hash, checksum) and kept, and the
+missing ones and any invalid one (truncated, garbage, another run's or another index's, named
+in a warning) are planned; different settings are refused (`SweepMismatch`, a clear error,
+not a silent mix). At the end: `results.npz` (scenarios and per-case results of all chunks),
+`summary.json` and `histograms.png`.
 
 With ``evaluate="mujoco"`` or ``"mjx"`` each chunk's DP plans and quintics are also executed in
 the simulator (`jaxdp.fleet.evaluate_batch`: a 60 Hz command, linear interpolation, default
@@ -21,6 +25,8 @@ the host).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import time
 from typing import NamedTuple
@@ -52,7 +58,15 @@ from .batch import (
 from .evaluation import evaluate_batch, evaluate_controlled_batch
 from .scenarios import RandomScenarios
 
-__all__ = ["SweepSettings", "SweepMismatch", "run_sweep", "load_sweep", "DTYPES"]
+__all__ = ["SweepSettings", "SweepMismatch", "run_sweep", "load_sweep", "settings_hash",
+           "DTYPES", "OUTPUTS"]
+
+#: From this many cases on, `run_sweep` says that it is drawing them (about 15,000 a second
+#: on one CPU core).
+DRAW_NOTICE = 100_000
+
+#: The files a sweep writes in its folder.
+OUTPUTS = ("meta.json", "chunks", "results.npz", "summary.json", "histograms.png")
 
 #: Array precisions of a sweep.
 DTYPES = ("float64", "float32")
@@ -206,19 +220,33 @@ class SweepSettings(NamedTuple):
         return self.scenarios.draw(self.params(), dtype)
 
 
+def settings_hash(meta: dict) -> str:
+    """The identity of a sweep's results: a hash of its settings and chunking (meta.json's
+    ``settings``, ``chunk`` and ``n_chunks``), recorded in meta.json and in every chunk."""
+    key = {k: meta.get(k) for k in ("settings", "chunk", "n_chunks")}
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def _meta(settings: SweepSettings, chunk: int, n_chunks: int) -> dict:
-    return {"settings": settings.to_json(), "chunk": chunk, "n_chunks": n_chunks,
+    meta = {"settings": settings.to_json(), "chunk": chunk, "n_chunks": n_chunks,
             "jaxdp_version": __version__}
+    meta["settings_hash"] = settings_hash(meta)
+    return meta
 
 
 def _read_meta(out_dir: str) -> dict | None:
-    import json
-
     path = os.path.join(out_dir, "meta.json")
-    if not os.path.isfile(path):
+    if not os.path.lexists(path):
         return None
-    with open(path) as f:
-        return json.load(f)
+    try:
+        with open(path) as f:
+            meta = json.load(f)
+        if not isinstance(meta, dict) or "settings" not in meta:
+            raise ValueError("no settings in it")
+    except (OSError, ValueError) as e:
+        raise SweepMismatch(f"--out {out_dir}: {path} is not a sweep's record ({e}): use "
+                            "another --out, or delete it") from None
+    return meta
 
 
 def _refuse_other_settings(old: dict, meta: dict, out_dir: str) -> None:
@@ -244,8 +272,13 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
     config, params = s.planner, s.params()
     mesh = batching.batch_mesh(devices)
     old = _read_meta(out_dir)
-    scen = s.draw()
-    check = batch_check(scen, config, s.check_dt)
+    scen = None
+
+    def draw():
+        if s.scenarios.n >= DRAW_NOTICE:
+            log(f"drawing {s.scenarios.n} random maneuvers ...")
+        return s.draw()
+
     if s.chunk_size == "auto" and old is not None:
         # resuming, the written chunks fix the size (other settings are refused below)
         chunk = int(old.get("chunk", 1))
@@ -254,21 +287,26 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         # stays at most 4096 cases a device (8192 executions; simulator_throughput.py ran
         # 16384 on an H100).
         cap = {"max_per_device": 4096} if s.evaluate else {}
+        scen = draw()
         chunk = auto_chunk_size(scen, config, params, devices=devices,
                                 keep_plans=bool(s.evaluate), check_dt=s.check_dt, log=log, **cap)
     else:
         chunk = s.chunk_size
-    plan = batching.chunking(scen.size, chunk, mesh.devices.size)
+    plan = batching.chunking(s.scenarios.n, chunk, mesh.devices.size)
     meta = _meta(s, plan.size, plan.count)
-    if old is not None:
+    if old is not None:  # before drawing the cases: refused at once
         _refuse_other_settings(old, meta, out_dir)
+    scen = draw() if scen is None else scen
+    check = batch_check(scen, config, s.check_dt)
     os.makedirs(out_dir, exist_ok=True)
+    io.remove_temporaries(out_dir, OUTPUTS)  # left by a process killed while writing
     if old is None:
         io.write_json_atomic(os.path.join(out_dir, "meta.json"), meta)
-    store = batching.ChunkStore(os.path.join(out_dir, "chunks"))
-    start = store.done(plan.count)
-    if start:
-        log(f"resuming: {start} of {plan.count} chunks already in {store.folder}")
+    store = batching.ChunkStore(os.path.join(out_dir, "chunks"), run_id=meta["settings_hash"])
+    kept = store.scan(plan)  # verified; map_chunks plans the others
+    start = next((c for c in range(plan.count) if c not in kept), plan.count)
+    if kept:
+        log(f"resuming: {len(kept)} of {plan.count} chunks already in {store.folder}")
 
     plan_params = s.plan_params()
 
@@ -316,13 +354,16 @@ def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, d
         known = planner
         planner = lambda sc: known(sc._replace(
             payload_mass=jax.numpy.full_like(sc.payload_mass, s.plan_payload)))
-    batching.map_chunks(planner, scen,
-                        chunk_size=plan.size, devices=devices, progress=progress, desc="sweep",
-                        finish=evaluate if s.evaluate else None, on_chunk=on_chunk, store=store)
+    out = batching.map_chunks(planner, scen, chunk_size=plan.size, devices=devices,
+                              progress=progress, desc="sweep",
+                              finish=evaluate if s.evaluate else None, on_chunk=on_chunk,
+                              store=store)
     wall = time.perf_counter() - t0
-    result = load_sweep(out_dir)
+    result = _with_scenarios(out, s, scen.size, scen)
     summary = _summary(result, s, times, wall - simulating[1], start, plan.count)
     summary["wall_seconds"] = wall
+    summary["chunks_kept"] = len(kept)
+    summary["chunks_rejected"] = list(store.rejected)
     if s.evaluate:
         summary["simulate_seconds"] = simulating[1]
     io.write_npz_atomic(os.path.join(out_dir, "results.npz"), **result)
@@ -343,13 +384,20 @@ def load_sweep(out_dir: str) -> dict:
     if meta is None:
         raise FileNotFoundError(f"{out_dir} holds no sweep (no meta.json)")
     s = SweepSettings.from_json(meta["settings"])
-    store = batching.ChunkStore(os.path.join(out_dir, "chunks"))
+    store = batching.ChunkStore(os.path.join(out_dir, "chunks"), run_id=settings_hash(meta))
     plan = batching.Chunking(meta["chunk"], meta["n_chunks"], s.scenarios.n)
-    done = store.done(plan.count)
-    parts = [store.read(c, *plan.bounds(c)) for c in range(done)]
+    kept = store.scan(plan)  # verified: an invalid chunk is warned about and ends the prefix
+    done = next((c for c in range(plan.count) if c not in kept), plan.count)
+    parts = [kept[c] for c in range(done)]
     out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else {}
-    n_done = plan.bounds(done - 1)[1] if done else 0
-    scen = s.draw().take(np.arange(n_done))
+    return _with_scenarios(out, s, plan.bounds(done - 1)[1] if done else 0)
+
+
+def _with_scenarios(out: dict, s: SweepSettings, n_done: int, scen=None) -> dict:
+    """The per-case results `out` of the first `n_done` cases with their scenarios (`scen`,
+    the sweep's, drawn if not given)."""
+    out = dict(out)
+    scen = (s.draw() if scen is None else scen).take(np.arange(n_done))
     m = scen.maneuver
     out.update(q0=np.asarray(m.q0), qf=np.asarray(m.qf), tf=np.asarray(m.tf),
                sway0=np.asarray(m.sway0), payload_mass=np.asarray(scen.payload_mass))
