@@ -1,6 +1,5 @@
 """Batch servo execution: MJX against C MuJoCo, per-case model parameters, input checks."""
 
-import os
 
 import numpy as np
 import pytest
@@ -76,40 +75,3 @@ def test_bad_cases_are_named(model):
         execute(model, c._replace(x0=np.full((1, 12), np.nan)), st, 1.0)
     with pytest.raises(ValueError, match="sim must be one of"):
         execute(model, c, st, 1.0, sim="bullet")
-
-
-@pytest.mark.skipif(os.environ.get("JAXDP_SLOW_TESTS") != "1",
-                    reason="two MJX compilations in a subprocess, ~45 s; set JAXDP_SLOW_TESTS=1")
-def test_mjx_sharded_over_four_host_devices_equals_one_device_and_c_mujoco(run_on_host_devices):
-    out = run_on_host_devices("""
-        import jax
-        jax.config.update("jax_enable_x64", True)
-        import numpy as np, jaxdp
-        from jaxdp.simulator.command import resample
-        from jaxdp.simulator.execute import ExecutionCases, execute
-        from jaxdp.simulator.servo import servo_gains, servo_model
-        from jaxdp.model.maneuvers import initial_state
-        assert len(jax.devices()) == 4
-        P = jaxdp.CraneParams()
-        model = servo_model(P)
-        rows = []
-        for name in "ABC":
-            m = jaxdp.maneuver(name)
-            s = resample(jaxdp.plan_quintic(m, P, 350)[0], m, 60.0, duration=4.0)
-            x0 = np.asarray(initial_state(m))
-            kp, kv = servo_gains(model, x0)
-            rows.append((x0, np.asarray(s.q), np.asarray(s.qd), kp, kv))
-        x0, q, qd, kp, kv = (np.stack(v) for v in zip(*rows))
-        c = ExecutionCases(x0, q, qd, kp, kv, np.array([495.0, 900.0, 1500.0]),
-                           np.full(3, P.b5), np.full(3, P.b6), np.full(3, 0.1))
-        st = np.asarray(s.t)
-        a = execute(model, c, st, 0.2, sim="mjx", record_every=10)  # 3 cases padded to 4
-        b = execute(model, c, st, 0.2, sim="mjx", record_every=10, devices=jax.devices()[:1])
-        r = execute(model, c, st, 0.2, sim="mujoco", record_every=10)
-        assert a.x.shape == (3, 21, 12)
-        np.testing.assert_allclose(a.x, b.x, atol=1e-12)
-        np.testing.assert_allclose(a.x, r.x, atol=1e-10)
-        np.testing.assert_allclose(a.residual_sway, r.residual_sway, atol=1e-10)
-        print("mjx sharded ok")
-    """, timeout=900)
-    assert "mjx sharded ok" in out

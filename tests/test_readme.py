@@ -25,7 +25,7 @@ FORBIDDEN = [
 
 
 def numbers(line: str) -> list[float]:
-    return [float(v) for v in re.findall(r"[-+]?\d+\.?\d*(?:e[-+]?\d+)?", line)]
+    return [float(v) for v in re.findall(r"(?<![\w.])[-+]?\d+\.?\d*(?:e[-+]?\d+)?", line)]
 
 
 def test_readme_python_example_runs_and_prints_what_it_says(capsys):

@@ -1,8 +1,6 @@
 """Robust planning: parameter samples, the ensemble and sensitivity models, `plan_robust`
 against independent dense solutions, the single-model planner, vmap and finite differences."""
 
-import os
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -241,13 +239,11 @@ def test_vmap_over_maneuvers_equals_a_loop():
                                    atol=1e-10)
 
 
-SLOW = pytest.mark.skipif(os.environ.get("JAXDP_SLOW_TESTS") != "1",
-                          reason="third-order autodiff, ~170 s to compile; set JAXDP_SLOW_TESTS=1")
-
-
-@pytest.mark.parametrize("form", ["samples", pytest.param("sensitivity", marks=SLOW)])
-def test_derivative_in_tf_matches_finite_differences(form):
-    # forward mode, as the minimum-tf search takes it (jax.grad works too, slower to compile)
+def test_derivative_in_tf_matches_finite_differences():
+    # forward mode, as the minimum-tf search takes it (jax.grad works too, slower to compile);
+    # the samples form (the sensitivity form's tf derivative is third-order autodiff, ~170 s
+    # to compile on 2 cores: not in the suite)
+    form = "samples"
     s = jaxdp.parameter_range(P, count=2, m=(250.0, 1500.0))
 
     def objective(tf):

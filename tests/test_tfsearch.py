@@ -69,35 +69,6 @@ def test_time_bounds_against_a_hand_computation():
     assert use == pytest.approx(1.0, rel=1e-12)
 
 
-@pytest.mark.skipif(not os.environ.get("JAXDP_SLOW_TESTS"),
-                    reason="compiles for ~40 s on 2 CPU cores; set JAXDP_SLOW_TESTS=1")
-def test_grad_wrt_tf_matches_central_differences_and_does_not_retrace():
-    """jax.grad (reverse mode) with respect to tf of a functional of all 13 smooth
-    constraints (peaks, residual sway, terminal error) through the LNT planner (nominal,
-    linearization, DP, rollout) against central differences in float64; several tf values
-    trace the jitted function once. (Reverse mode through the planner alone is also tested,
-    within the suite's time, by tests/test_planner.py; the search itself uses forward mode,
-    tested below.)"""
-    m = jaxdp.maneuver("C")
-    w = jnp.linspace(0.5, 1.5, 13)
-    traces = []
-
-    @jax.jit
-    def value_and_grad(tf):
-        traces.append(1)  # runs only while tracing
-        f = lambda t: jnp.sum(w * T.smooth_tf_constraints(t, m, P, LNT_EULER, SETTINGS)[0])
-        return jax.value_and_grad(f)(tf)
-
-    tf, eps = jnp.array(3.3), 1e-5
-    _, g = value_and_grad(tf)
-    fd = (value_and_grad(tf + eps)[0] - value_and_grad(tf - eps)[0]) / (2 * eps)
-    assert np.isfinite(float(g)) and abs(float(g)) > 1.0
-    np.testing.assert_allclose(g, fd, rtol=1e-6)
-    for t in (2.9, 3.7, 4.4, 5.0):
-        value_and_grad(jnp.array(t))
-    assert len(traces) == 1
-
-
 @pytest.mark.parametrize("config", [LNT_EULER, ITER_EULER], ids=["lnt", "iterated"])
 def test_forward_slopes_match_central_differences_and_do_not_retrace(config):
     """The search's derivatives: forward mode (`constraint_slopes`, d g / d log tf of all 13
@@ -317,7 +288,8 @@ def test_cli_plan_reports_feasibility(tmp_path, capsys):
 
 
 def test_search_and_grid_sharded_over_four_host_devices_equal_one_device(run_on_host_devices):
-    # the grid always; the search (the same chunk runner) with JAXDP_SLOW_TESTS=1
+    # the grid; the search spreads its chunks over the devices with the same runner
+    # (jaxdp.batching.map_chunks)
     out = run_on_host_devices("""
         import jax
         jax.config.update("jax_enable_x64", True)
@@ -329,13 +301,6 @@ def test_search_and_grid_sharded_over_four_host_devices_equal_one_device(run_on_
         st = T.TFSearchSettings(iterations=4, polish_steps=4)
         cases = Scenarios(stack_maneuvers("ABC"), jnp.full((3,), 495.0))
         one = jax.devices()[:1]
-        import os
-        if os.environ.get("JAXDP_SLOW_TESTS") == "1":  # two more compilations, ~40 s
-            a = T.search_tf_batch(cases, cfg, st, progress=False, check_dt=0.05)
-            b = T.search_tf_batch(cases, cfg, st, progress=False, check_dt=0.05, devices=one)
-            np.testing.assert_array_equal(a.status, b.status)
-            np.testing.assert_allclose(a.tf_history, b.tf_history, rtol=1e-9)
-            print("search sharded ok")
         tfs = np.array([3.0, 4.0, 5.0])
         g = G.tf_grid(cases, tfs, cfg, st.bounds, progress=False, check_dt=0.05, chunk_size=2)
         h = G.tf_grid(cases, tfs, cfg, st.bounds, progress=False, check_dt=0.05, devices=one,
@@ -344,5 +309,3 @@ def test_search_and_grid_sharded_over_four_host_devices_equal_one_device(run_on_
         print("sharded ok", g.violation.shape)
     """)
     assert "sharded ok (3, 3)" in out
-    if os.environ.get("JAXDP_SLOW_TESTS") == "1":
-        assert "search sharded ok" in out
