@@ -78,7 +78,7 @@ def copy(full, tmp_path):
 # --- interrupted runs ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
 def test_a_sweep_killed_at_a_random_point_resumes_bit_identically(full, tmp_path, capsys, sig):
     """The subprocess is signalled when a randomly chosen chunk file appears (or, for 0, at a
     random moment of its start-up and compilation); the resumed run equals the uninterrupted
@@ -88,7 +88,11 @@ def test_a_sweep_killed_at_a_random_point_resumes_bit_identically(full, tmp_path
     when = rng.randrange(N_CASES)  # signal once this many chunk files exist
     out = tmp_path / "killed"
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "jaxdp", *ARGS, "--out", str(out)], cwd=ROOT,
+    # Ctrl-C raises KeyboardInterrupt in the child even where this process ignores SIGINT (a
+    # background job of a non-interactive shell passes SIG_IGN on to its children)
+    code = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "from jaxdp.cli.main import main; sys.exit(main(sys.argv[1:]))")
+    proc = subprocess.Popen([sys.executable, "-c", code, *ARGS, "--out", str(out)], cwd=ROOT,
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     chunks = out / "chunks"
     began = time.monotonic()
@@ -115,8 +119,11 @@ def test_a_sweep_killed_at_a_random_point_resumes_bit_identically(full, tmp_path
     else:
         assert proc.returncode in (0, -signal.SIGKILL), what
 
+    left = _temporaries(out)
     rc, summary, err = _sweep(out, capsys)
     assert rc == 0, err
+    print(f"{what.split(':')[0]}: rc {proc.returncode}, {summary['chunks_kept']} chunks kept, "
+          f"temporaries left {left}")
     assert_bit_identical(_results(out), full[1])
     assert _temporaries(out) == []
     assert summary["chunks_rejected"] == []

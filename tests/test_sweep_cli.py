@@ -64,6 +64,8 @@ def test_interrupted_sweep_resumes_and_loses_nothing(full, tmp_path):
     assert cli.main(ARGS + ["--out", str(part), "--json", str(tmp_path / "r.json")]) == 0
     r = json.loads((tmp_path / "r.json").read_text())
     assert r["resumed_from_chunk"] == 1 and r["planned_this_run"] == 6
+    # the temporary file is removed, not left beside the chunk written in its place
+    assert sorted(os.listdir(part / "chunks")) == [f"chunk_{i:06d}.npz" for i in range(3)]
     with np.load(out / "results.npz") as a, np.load(part / "results.npz") as b:
         for key in ("residual_sway", "quintic_residual_sway", "ratio", "status", "q0", "tf"):
             np.testing.assert_allclose(b[key], a[key], rtol=1e-12, err_msg=key)
