@@ -94,7 +94,7 @@ MUTANTS = [
            "dus = _lq_pass(model, x_start, u_start, u_start - ubar,",
            "dus = _lq_pass(model, x_start, u_start, 0 * u_start,",
            ("tests/test_planner.py::test_lnt_and_lcsi_damp_maneuver_a",
-            "tests/test_robust.py"),
+            "tests/test_planner.py::test_effort_sum_with_scaled_penalty_is_the_same_problem"),
            why="LNT from the quintic (the default guess) has u_start = u_bar, so the offset "
                "is zero: only a warm-started LNT would see it, and no test warm-starts LNT",
            expected="survives"),
