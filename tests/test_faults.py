@@ -206,21 +206,28 @@ def _other_bounds(chunks, other):
     return [CHUNKS[2]]
 
 
-DAMAGE = {"truncated": _truncate, "garbage": _garbage, "empty": _empty,
-          "duplicated": _duplicated, "swapped": _swapped, "another_run": _another_run,
-          "older_format": _older_format, "altered": _altered, "other_bounds": _other_bounds}
+#: Each damage and what the warning says of the (first) file it damages.
+DAMAGE = {"truncated": (_truncate, "unreadable (BadZipFile"),
+          "garbage": (_garbage, "unreadable ("), "empty": (_empty, "unreadable ("),
+          "duplicated": (_duplicated, "holds chunk 1 (a copy of chunk_000001.npz), not chunk 2"),
+          "swapped": (_swapped, "holds chunk 4 (a copy of chunk_000004.npz), not chunk 1"),
+          "another_run": (_another_run, "belongs to another run (settings hash "),
+          "older_format": (_older_format, "written by an older jaxdp, without the record"),
+          "altered": (_altered, "its arrays do not match their checksum"),
+          "other_bounds": (_other_bounds, "its bounds do not match its record")}
 
 
 @pytest.mark.parametrize("damage", list(DAMAGE))
 def test_a_damaged_chunk_is_named_and_planned_again(copy, other_run, capsys, full, damage):
-    bad = DAMAGE[damage](copy / "chunks", other_run)
+    damage, reason = DAMAGE[damage]
+    bad = damage(copy / "chunks", other_run)
     rc, summary, err = _sweep(copy, capsys)
     assert rc == 0, err
     assert "Traceback" not in err
-    for name in bad:
-        line = next((ln for ln in err.splitlines() if name in ln), None)
-        assert line is not None and line.startswith("jaxdp: warning:"), err
-        assert "computed again" in line
+    lines = [next((ln for ln in err.splitlines() if name in ln), "") for name in bad]
+    for line in lines:
+        assert line.startswith("jaxdp: warning:") and "computed again" in line, err
+    assert reason in lines[0], err
     assert summary["chunks_rejected"] == bad
     assert summary["planned_this_run"] == len(bad)
     assert_bit_identical(_results(copy), full[1])
