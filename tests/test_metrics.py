@@ -31,10 +31,10 @@ def swing(b6, window):
 _measure = jax.jit(lambda xs, us, params: measure(xs, us, B, params, CHECK))
 
 
-def measured(b6):
-    """The metric of a plan that ends at B's goal, still, with th6' = V0 (the rollout given
-    directly: `measure` simulates only the window after tf)."""
-    x = jnp.zeros(12).at[jnp.array([0, 2, 4, 6])].set(B.qf).at[11].set(V0)
+def measured(b6, th6=0.0, th6_rate=V0):
+    """The metric of a plan that ends at B's goal, still, with th6 and th6' given (the rollout
+    given directly: `measure` simulates only the window after tf)."""
+    x = jnp.zeros(12).at[jnp.array([0, 2, 4, 6])].set(B.qf).at[10].set(th6).at[11].set(th6_rate)
     return _measure(jnp.stack([x, x]), jnp.zeros((1, 4)), P._replace(b6=b6))
 
 
@@ -46,6 +46,14 @@ def test_residual_sway_reads_a_damped_peak_between_samples():
     # the samples themselves miss it by more than that: the metric refines between them
     assert float(jnp.max(jnp.abs(traj.x[:, 10]))) < peak * (1 - 1e-3)
     assert float(metrics.residual_sway[0]) == 0.0  # th5 stays at rest (decoupled at th5 = 0)
+
+
+def test_residual_window_starts_at_tf():
+    # th6 at its largest at tf (0.01 rad, at rest): the damped swing never comes back to it,
+    # so the metric is the sample at tf itself (the hold's first sample, 0.05 s later, reads
+    # 1.5 % less)
+    metrics, _ = measured(P.b6, th6=0.01, th6_rate=0.0)
+    np.testing.assert_allclose(metrics.residual_sway[1], 0.01, rtol=1e-12)
 
 
 def test_residual_window_is_six_seconds_long():

@@ -94,10 +94,8 @@ MUTANTS = [
            "dus = _lq_pass(model, x_start, u_start, u_start - ubar,",
            "dus = _lq_pass(model, x_start, u_start, 0 * u_start,",
            ("tests/test_planner.py::test_lnt_and_lcsi_damp_maneuver_a",
-            "tests/test_planner.py::test_effort_sum_with_scaled_penalty_is_the_same_problem"),
-           why="LNT from the quintic (the default guess) has u_start = u_bar, so the offset "
-               "is zero: only a warm-started LNT would see it, and no test warm-starts LNT",
-           expected="survives"),
+            "tests/test_planner.py::test_effort_sum_with_scaled_penalty_is_the_same_problem",
+            "tests/test_replan.py")),
     # -- the LQ solvers --
     Mutant("riccati-gain-sign", "jaxdp/planning/lq/riccati.py",
            "W_new = H1 + H2 @ K  # eq. 21", "W_new = H1 - H2 @ K  # eq. 21",
@@ -121,10 +119,7 @@ MUTANTS = [
     Mutant("peak-refines-minima", "jaxdp/metrics.py",
            "is_peak = (mid >= left) & (mid >= right) & (curvature < 0)",
            "is_peak = (curvature < 0)",
-           ("tests/test_metrics.py", "tests/test_sim.py"),
-           why="refining every concave triple: off the peak a parabola's vertex lies beyond "
-               "its triple yet, on a smooth swing sampled this finely, below the true peak "
-               "(concave arcs), so the maximum is unchanged", expected="survives"),
+           ("tests/test_metrics.py", "tests/test_sim.py")),
     Mutant("terminal-error-from-start", "jaxdp/metrics.py",
            "terminal_joint_error=jnp.abs(state.joints(xs[-1]) - maneuver.qf)",
            "terminal_joint_error=jnp.abs(state.joints(xs[-1]) - maneuver.q0)",
@@ -134,10 +129,7 @@ MUTANTS = [
            "window = jnp.concatenate([state.sway_angles(xs[-1:]), state.sway_angles(hold)], "
            "axis=0)",
            "window = state.sway_angles(hold)",
-           ("tests/test_metrics.py", "tests/test_sim.py"),
-           why="the sample at tf itself: the hold's first sample is one spacing later and "
-               "the sway's largest value after tf is rarely at tf exactly (in the tests, a "
-               "swing from zero)", expected="survives"),
+           ("tests/test_metrics.py",)),
     # -- the dynamics --
     Mutant("th6-damper-sign", "jaxdp/model/dynamics.py",
            "th6dd = -(p.b6 * th6d + rest6) / inertia6",
