@@ -545,3 +545,22 @@ def test_work_that_cannot_fit_memory_is_refused_before_it_starts(argv, flag, sma
     err = capsys.readouterr().err
     assert err.startswith(f"jaxdp: error: {flag} ") and "needs at least" in err, err
     assert time.perf_counter() - began < 5 and not (tmp_path / "o").exists()
+
+
+def test_the_memory_estimate_is_a_lower_bound():
+    """`check_memory` refuses only what cannot fit: its estimate of a plan is at most XLA's
+    own account of the jitted planner (N = 100; Euler LNT, the unfused setting that takes
+    least a step; the others were measured once, `PLAN_FLOATS_PER_STEP`)."""
+    import jax
+
+    import jaxdp
+    from jaxdp.cli.args import plan_bytes_lower_bound
+    from jaxdp.planning import planner
+
+    config = jaxdp.PlannerConfig(steps=100, method="lnt", discretization="euler").validate()
+    lowered = jax.jit(lambda m, p: planner.plan(m, p, config)).lower(jaxdp.maneuver("B"),
+                                                                     jaxdp.CraneParams())
+    ma = lowered.compile().memory_analysis()
+    used = ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes
+    _, estimate = plan_bytes_lower_bound(config, "float64")
+    assert 0.5 * used < estimate <= used

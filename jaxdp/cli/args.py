@@ -27,6 +27,7 @@ __all__ = [
     "check_output_paths",
     "check_outputs",
     "check_memory",
+    "plan_bytes_lower_bound",
     "add_force_argument",
     "OUTPUTS",
     "set_precision",
@@ -347,12 +348,12 @@ def check_outputs(args, command: str, outdir: str | None) -> str | None:
     return outdir
 
 
-#: Memory one plan takes a DP step, in floats of its dtype: the LQ pass's matrices, the
-#: rollouts and the check (XLA's account of the jitted planner: 1170-1280 floats a step for
-#: lnt, lcsi and iterated; about a seventh of that with --fused). A lower bound: work refused
-#: by `check_memory` cannot fit.
-PLAN_FLOATS_PER_STEP = 1000
-FUSED_FLOATS_PER_STEP = 120
+#: Memory one plan takes a DP step, in floats of its dtype, at least: the LQ pass's matrices
+#: and the rollouts (XLA's account of the jitted planner, float64 and float32 alike: RK4
+#: 1090-1280 floats a step for lnt, lcsi and iterated, Euler 570-665, --fused 186). Lower
+#: bounds: work refused by `check_memory` cannot fit.
+PLAN_FLOATS_PER_STEP = {"rk4": 1000, "euler": 500}
+FUSED_FLOATS_PER_STEP = 150
 #: Host memory a case of a sweep or search takes at least [bytes]: its scenario, its results
 #: and their copies when the chunks are joined.
 HOST_BYTES_PER_CASE = 400
@@ -365,10 +366,22 @@ def _size(b: float) -> str:
     return f"{b:.0f} B"
 
 
+def plan_bytes_lower_bound(config, dtype: str) -> tuple[int, int]:
+    """(bytes a DP step, bytes a plan) that one plan of `config` takes at least in `dtype`
+    (`PLAN_FLOATS_PER_STEP`, `FUSED_FLOATS_PER_STEP`)."""
+    if getattr(config, "fused", False):
+        floats = FUSED_FLOATS_PER_STEP
+    else:
+        floats = PLAN_FLOATS_PER_STEP.get(getattr(config, "discretization", "rk4"),
+                                          min(PLAN_FLOATS_PER_STEP.values()))
+    per_step = floats * (8 if dtype == "float64" else 4)
+    return per_step, per_step * int(config.steps)
+
+
 def check_memory(config, dtype: str, *, cases: int = 1, chunk=1,
                  chunk_flag: str = "--chunk-size", cases_flag: str = "--n") -> None:
     """Refuse, before any work, what cannot fit memory (`SettingError` naming the flag: exit
-    code 2): one plan of `config` (its steps, `PLAN_FLOATS_PER_STEP` floats of `dtype` a step),
+    code 2): one plan of `config` (`plan_bytes_lower_bound`),
     a chunk of `chunk` plans over the local devices (an int, or "auto": sized to the memory),
     and `cases` cases on the host (`HOST_BYTES_PER_CASE` each). The estimates are lower
     bounds, so nothing that fits is refused."""
@@ -379,9 +392,7 @@ def check_memory(config, dtype: str, *, cases: int = 1, chunk=1,
     devices = jax.local_devices()
     free = min(free_memory_bytes(d) for d in devices)
     where = f"{devices[0].platform}" + (f" ({len(devices)} devices)" if len(devices) > 1 else "")
-    floats = FUSED_FLOATS_PER_STEP if getattr(config, "fused", False) else PLAN_FLOATS_PER_STEP
-    per_step = floats * (8 if dtype == "float64" else 4)
-    per_plan = per_step * config.steps
+    per_step, per_plan = plan_bytes_lower_bound(config, dtype)
     if per_plan > free:
         raise SettingError("--steps", f"--steps {config.steps} needs at least {_size(per_plan)}"
                            f" of memory for one plan ({_size(per_step)} a step in {dtype}), and "
