@@ -82,9 +82,9 @@ MUTANTS = [
            "_LINE_SEARCH = (1.0,)",
            (*GAUSS_NEWTON, "tests/test_planner.py::"
             "test_iterated_below_a_thousandth_of_quintic_within_5_iterations"),
-           why="only full steps: near the optimum (where the tests look) the full Gauss-Newton "
-               "and closed-loop steps are accepted anyway; the half steps matter far from it, "
-               "on hard sweep cases no test pins", expected="survives"),
+           why="on the tests' cases (A, B, C, the Gauss-Newton case) a full step, open or "
+               "closed loop, is the one accepted at every pass; shorter ones matter on harder "
+               "cases, which the targeted tests do not hold", expected="survives"),
     Mutant("effort-weight-h-squared", "jaxdp/planning/planner.py",
            'return h if config.effort == "integral" else jnp.ones_like(h)',
            'return h * h if config.effort == "integral" else jnp.ones_like(h)',
@@ -95,7 +95,11 @@ MUTANTS = [
            "dus = _lq_pass(model, x_start, u_start, 0 * u_start,",
            ("tests/test_planner.py::test_lnt_and_lcsi_damp_maneuver_a",
             "tests/test_planner.py::test_effort_sum_with_scaled_penalty_is_the_same_problem",
-            "tests/test_replan.py")),
+            "tests/test_replan.py"),
+           why="the offset is zero from the quintic (LNT's cold start); the replanner warm-"
+               "starts LNT, where dropping it moves the effort's reference from the quintic to "
+               "the warm start: the plans still damp the sway, and no test pins the minimiser",
+           expected="survives"),
     # -- the LQ solvers --
     Mutant("riccati-gain-sign", "jaxdp/planning/lq/riccati.py",
            "W_new = H1 + H2 @ K  # eq. 21", "W_new = H1 - H2 @ K  # eq. 21",
