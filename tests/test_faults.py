@@ -564,3 +564,38 @@ def test_the_memory_estimate_is_a_lower_bound():
     used = ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes
     _, estimate = plan_bytes_lower_bound(config, "float64")
     assert 0.5 * used < estimate <= used
+
+
+def test_a_second_sweep_on_the_same_folder_at_the_same_time_is_refused(copy, capsys):
+    """Its start would remove the first one's temporary files and mix their writes."""
+    from jaxdp.fleet.sweep import _only_sweep_in
+
+    with _only_sweep_in(str(copy)):  # as if another process held it
+        rc, _, err = _sweep(copy, capsys)
+    assert rc == 2 and "is in use by another sweep running now" in err, err
+    rc, summary, err = _sweep(copy, capsys)  # released: the sweep resumes
+    assert rc == 0 and summary["planned_this_run"] == 0, err
+
+
+def test_a_terminated_sweep_stops_like_an_interrupted_one(full, tmp_path, capsys, monkeypatch):
+    """SIGTERM (kill, timeout, a batch scheduler) while chunk 2 is being written: exit code 143,
+    one line, the chunk's temporary file removed, the finished chunks kept."""
+    out = tmp_path / "terminated"
+    real = io.write_atomic
+
+    def write(path, fill):
+        if os.path.basename(path) == CHUNKS[2]:
+            def fill_then_terminate(f):
+                fill(f)
+                os.kill(os.getpid(), signal.SIGTERM)
+            return real(path, fill_then_terminate)
+        return real(path, fill)
+
+    monkeypatch.setattr(io, "write_atomic", write)
+    rc, _, err = _sweep(out, capsys)
+    monkeypatch.undo()
+    assert rc == 143 and err.strip().splitlines()[-1].startswith("jaxdp: error: terminated"), err
+    assert sorted(os.listdir(out / "chunks")) == CHUNKS[:2] and _temporaries(out) == []
+    rc, summary, err = _sweep(out, capsys)
+    assert rc == 0 and summary["chunks_kept"] == 2, err
+    assert_bit_identical(_results(out), full[1])

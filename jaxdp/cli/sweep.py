@@ -4,14 +4,41 @@ simulator), written chunk by chunk and resumable (`jaxdp.fleet.run_sweep`)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 
 from . import args as cli_args
 from .report import EXIT_USAGE, emit, error, files_line, notice
 
-#: The exit code of a sweep interrupted by Ctrl-C (SIGINT; 128 + 2, as shells report it).
-EXIT_INTERRUPTED = 130
+#: The exit codes of a sweep interrupted by Ctrl-C (SIGINT) or terminated (SIGTERM, as `kill`,
+#: `timeout` and batch schedulers stop a job): 128 + the signal, as shells report them.
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as Ctrl-C is, so that the sweep stops the same way (its temporary file
+    removed, its finished chunks kept)."""
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM raises `_Terminated` in the main thread while the block runs."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum, frame):
+        raise _Terminated()
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 __all__ = ["add_parser", "run", "format_sweep_table", "settings_from_args"]
 
@@ -167,14 +194,16 @@ def run(args) -> int:
     notice(args, f"jaxdp sweep: {settings.scenarios.n} maneuvers, {settings.planner.method}, "
            f"N = {settings.planner.steps}: compiling the planner on the first chunk")
     try:
-        summary = run_sweep(settings, out, progress=not args.no_progress, log=log)
+        with _terminate_as_interrupt():
+            summary = run_sweep(settings, out, progress=not args.no_progress, log=log)
     except SweepMismatch as e:
         error(str(e))
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        error(f"interrupted: the chunks finished are kept in {out}; run the same command again "
-              "to resume")
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:
+        how = "terminated" if isinstance(e, _Terminated) else "interrupted"
+        error(f"{how}: the chunks finished are kept in {out}; run the same command again to "
+              "resume")
+        return EXIT_TERMINATED if isinstance(e, _Terminated) else EXIT_INTERRUPTED
     return emit(args, summary, format_sweep_table)
 
 

@@ -25,6 +25,7 @@ the host).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -265,9 +266,43 @@ def _refuse_other_settings(old: dict, meta: dict, out_dir: str) -> None:
     )
 
 
+@contextlib.contextmanager
+def _only_sweep_in(out_dir: str):
+    """Hold `out_dir` (an existing folder) for this sweep: a second sweep on it at the same
+    time is refused (`SweepMismatch`) instead of mixing its files with this one's. A lock on
+    the folder itself (flock; no file), released when the sweep ends or its process dies;
+    where the file system has no locks, nothing is held."""
+    import fcntl
+
+    try:
+        fd = os.open(out_dir, os.O_RDONLY)
+    except OSError:
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise SweepMismatch(f"--out {out_dir} is in use by another sweep running now: wait "
+                                "for it, or use another --out") from None
+        except OSError:
+            pass
+        yield
+    finally:
+        os.close(fd)
+
+
 def run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool = True, devices=None,
               log=print) -> dict:
-    """Run (or resume) a sweep into `out_dir`; returns the summary dict (also summary.json)."""
+    """Run (or resume) a sweep into `out_dir`; returns the summary dict (also summary.json).
+    A second sweep on the same folder at the same time is refused (`SweepMismatch`)."""
+    if not os.path.isdir(out_dir):
+        return _run_sweep(settings, out_dir, progress=progress, devices=devices, log=log)
+    with _only_sweep_in(out_dir):
+        return _run_sweep(settings, out_dir, progress=progress, devices=devices, log=log)
+
+
+def _run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool, devices, log) -> dict:
     s = SweepSettings(*settings).validate()
     config, params = s.planner, s.params()
     mesh = batching.batch_mesh(devices)
