@@ -99,6 +99,7 @@ nav:
   - Sweeps: sweeps.md
   - Minimum-time search: tf-search.md
   - Robustness: robustness.md
+  - Verdicts and exit codes: verdicts.md
   - Performance: performance.md
   - Results: results.md
   - Command line: cli.md

@@ -1,11 +1,16 @@
-"""Actuator limits and sway bounds: peaks, smooth peaks and the feasibility of a plan.
+"""Actuator limits and sway bounds: peaks, smooth peaks and the verdict on a plan.
 
 A plan (held joint accelerations u_0 .. u_{N-1}, h = tf / N) is **feasible** when, on the
-nonlinear model (`jaxdp.metrics.resimulate`, the plan re-simulated with RK4 substeps):
+nonlinear model (`jaxdp.metrics.resimulate`, the plan re-simulated with RK4 substeps), its
+values are finite and the actuators can follow it:
 
 * |qd_j(t)| <= vmax_j on [0, tf] for each joint j (`CraneParams.velocity_limit`); under held
   inputs qd is piecewise linear, so its maximum over the grid points is the maximum over t;
-* |u_j| <= amax_j (`CraneParams.acceleration_limit`; u is eq. 24's input, piecewise constant);
+* |u_j| <= amax_j (`CraneParams.acceleration_limit`; u is eq. 24's input, piecewise constant).
+
+It is **ok**, the verdict every front end reports (the same for every method), when it is
+feasible and meets the user's tolerances (`SafetyBounds`):
+
 * residual sway, max |th5| and max |th6| over [tf, tf + 6 s] (the paper's measure, crane held
   still after tf) <= `SafetyBounds.residual_sway_deg` (default 0.5 deg);
 * optionally, the sway during the maneuver, max |th5| and |th6| over [0, tf] (sampled at the
@@ -13,9 +18,11 @@ nonlinear model (`jaxdp.metrics.resimulate`, the plan re-simulated with RK4 subs
 * the goal is reached: |q_j(tf) - qf_j| <= `SafetyBounds.terminal_tol` (rad or m);
 * every value is finite.
 
-Each condition is a normalized constraint g = value / bound - 1 (feasible: g <= 0), in the
+Each condition is a normalized constraint g = value / bound - 1 (met: g <= 0), in the
 fixed order `CONSTRAINT_NAMES` (13 entries; a disabled sway bound gives g = -1). `violation`
-is max g (inf when not finite), so a plan is feasible iff violation <= 0.
+is max g (inf when not finite), so a plan is ok iff violation <= 0; feasible iff the first
+eight (the actuators') are met. The minimum-tf search (`jaxdp.search`) looks for the shortest
+tf whose plan is ok.
 
 The maxima are not differentiable where the maximizing sample changes. `soft_abs_max` is a
 log-sum-exp surrogate with a one-sided, bounded bias (max |v| <= soft <= max |v| + T log(2 n));
@@ -67,8 +74,8 @@ CONSTRAINT_NAMES = (
 
 
 class SafetyBounds(NamedTuple):
-    """Sway and goal bounds of a feasible plan (static, hashable; the actuator limits are in
-    `CraneParams`).
+    """The tolerances of an ok plan: sway and goal bounds (static, hashable; the actuator
+    limits are in `CraneParams`).
 
     Attributes:
       residual_sway_deg: bound on max |th5| and max |th6| over [tf, tf + 6 s] (deg), > 0.
@@ -91,8 +98,8 @@ class SafetyBounds(NamedTuple):
 
 
 class LimitReport(NamedTuple):
-    """Peaks of a plan and whether it is feasible (SI units, radians; leading batch axes if
-    vmapped).
+    """Peaks of a plan, whether it is feasible and whether it is ok (SI units, radians;
+    leading batch axes if vmapped).
 
     Attributes:
       peak_velocity: max |joint rate| over [0, tf], per joint, shape (4,).
@@ -102,8 +109,8 @@ class LimitReport(NamedTuple):
       terminal_joint_error: |q(tf) - qf|, shape (4,).
       constraints: normalized constraints (value / bound - 1), shape (13,), `CONSTRAINT_NAMES`.
       violation: max of `constraints` (inf if not finite), shape ().
-      within_limits: velocity and acceleration limits hold, shape () bool.
-      feasible: violation <= 0 (every bound holds and the values are finite), shape () bool.
+      feasible: finite, and the velocity and acceleration limits hold, shape () bool.
+      ok: violation <= 0: feasible, and every sway and goal bound holds, shape () bool.
       finite: the simulation stayed finite, shape () bool.
     """
 
@@ -114,8 +121,8 @@ class LimitReport(NamedTuple):
     terminal_joint_error: Float[ArrayLike, "*batch 4"]
     constraints: Float[ArrayLike, "*batch 13"]
     violation: Float[ArrayLike, "*batch"]
-    within_limits: Bool[ArrayLike, "*batch"]
     feasible: Bool[ArrayLike, "*batch"]
+    ok: Bool[ArrayLike, "*batch"]
     finite: Bool[ArrayLike, "*batch"]
 
 
@@ -217,8 +224,8 @@ def _report(peaks_v, peaks_a, residual, peak_sway, term_err, finite, params, bou
         terminal_joint_error=term_err,
         constraints=g,
         violation=violation,
-        within_limits=within,
-        feasible=violation <= 0.0,
+        feasible=within,
+        ok=violation <= 0.0,
         finite=finite,
     )
 
@@ -230,7 +237,8 @@ def limit_report(
     params: CraneParams = CraneParams(),
     bounds: SafetyBounds = SafetyBounds(),
 ) -> LimitReport:
-    """Feasibility of a plan from its check (`jaxdp.metrics.resimulate` or `judge`).
+    """Peaks, feasibility and the verdict of a plan from its check (`jaxdp.metrics.resimulate`
+    or `judge`).
 
     Args:
       metrics, trajectory: `resimulate(us, maneuver, params, check)`'s outputs.
@@ -254,7 +262,8 @@ def check_plan(
     bounds: SafetyBounds = SafetyBounds(),
     check: Check = Check(substeps=10),
 ) -> LimitReport:
-    """Re-simulate held inputs on the nonlinear model and report peaks and feasibility.
+    """Re-simulate held inputs on the nonlinear model and report peaks, feasibility and the
+    verdict (`LimitReport.ok`).
 
     Args:
       us: held joint accelerations (`Plan.us`), shape (N, 4).
@@ -272,7 +281,7 @@ def check_plan(
       >>> from jaxdp.limits import check_plan
       >>> m = jaxdp.maneuver("B")
       >>> p = jaxdp.plan(m, config=jaxdp.PlannerConfig(steps=50, method="lnt"))
-      >>> bool(check_plan(p.us, m, check=jaxdp.Check(substeps=70)).within_limits)
+      >>> bool(check_plan(p.us, m, check=jaxdp.Check(substeps=70)).feasible)
       True
     """
     metrics, trajectory = resimulate(us, maneuver, params, check)

@@ -202,7 +202,7 @@ def test_not_finite_plan_is_an_error(monkeypatch, capsys, tmp_path):
         xs = jnp.zeros((n + 1, 12))
         one = jnp.ones((config.passes,))
         return jaxdp.Plan(nan, xs, nan, xs, m.tf / n, one, one, jnp.array(1), jnp.array(True),
-                          jnp.array(False))  # fmt: skip
+                          jnp.array(False), jnp.array(True))  # fmt: skip
 
     monkeypatch.setattr(jaxdp.planning.planner, "plan", broken)
     out = tmp_path / "o"
@@ -339,7 +339,8 @@ def test_compile_cache_is_filled_then_reused(tmp_path):
     def run(*extra, env=env):
         proc = subprocess.run(argv + list(extra), cwd=ROOT, env=env, capture_output=True,
                               text=True, timeout=300)
-        assert proc.returncode == 0, proc.stderr
+        # LNT at N = 20 leaves 0.68 deg on A: finite and written, not ok (exit 3)
+        assert proc.returncode == 3, proc.stderr
         return json.loads(proc.stdout), proc.stderr
 
     first, err = run()
@@ -364,8 +365,11 @@ def test_robust_plan_is_the_library_plan_judged_across_the_range(tmp_path):
     out = tmp_path / "robust"
     rc = cli.main(["plan", "--maneuver", "B", "--steps", "40", "--payload-range", "250", "1500",
                    "--samples", "3", "--out", str(out), "--quiet"])
-    assert rc == 0
+    assert rc == 3  # robustness at 3.5 s costs acceleration: written, but not ok
     s = json.loads((out / "summary.json").read_text())
+    assert s["verdict"]["feasible"] is False and s["verdict"]["residual_sway_ok"] is True
+    assert s["verdict"]["reasons"] and all(r.startswith("acceleration")
+                                           for r in s["verdict"]["reasons"])
     r = s["robust"]
     assert r["payload_range_kg"] == [250.0, 1500.0] and r["samples"] == 3
     assert r["placement"] == "gauss" and r["form"] == "samples"
@@ -415,4 +419,4 @@ def test_shaper_baseline_is_judged_as_the_library_judges_it(tmp_path):
     q = s["residual_sway_deg"]["quintic"]
     assert b["ratio"] == pytest.approx([sway[0] / q[0], sway[1] / q[1]])
     assert max(b["limit_use"]["acceleration"].values()) < 1.0  # slower than the quintic
-    assert b["feasible"] is bool(max(sway) <= 0.5)  # within the limits: the sway decides
+    assert b["feasible"] is True  # within the limits

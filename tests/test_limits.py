@@ -87,13 +87,13 @@ def test_plan_peaks_equal_the_evaluation_and_the_quintic_closed_form(plans):
 
 def test_paper_maneuvers_are_within_the_limits_at_3_5_s(plans):
     for name, (_, _, rep, _) in plans.items():
-        assert bool(rep.within_limits), name
+        assert bool(rep.feasible), name
         assert float(jnp.max(rep.constraints[:8])) < -0.1, name  # >= 10 % margin everywhere
     # LNT's linearization error leaves more than 0.5 deg of residual sway on A and C at
-    # 3.5 s (the iterated planner leaves ~1e-5 deg): feasible in the limits, not in the sway
+    # 3.5 s (the iterated planner leaves ~1e-5 deg): feasible (the limits), not ok (the sway)
     for name in "AC":
         rep = plans[name][2]
-        assert not bool(rep.feasible)
+        assert bool(rep.feasible) and not bool(rep.ok)
         assert float(jnp.max(rep.residual_sway)) > 0.5 * DEG
         violated = [n for n, g in zip(CONSTRAINT_NAMES, rep.constraints) if g > 0]
         assert violated and all(n.startswith("residual") for n in violated)
@@ -113,5 +113,5 @@ def test_constraint_vector_flags_each_bound(plans):
                            rep.peak_sway, rep.terminal_joint_error, slow, tight)
     assert g2[0] > 0 and np.all(np.asarray(g2[10:12]) > 0)
     r2 = check_plan(p.us, m, slow, SafetyBounds(), check=Check(substeps=SUB))
-    assert bool(r2.feasible) is False and bool(r2.within_limits) is False
+    assert bool(r2.ok) is False and bool(r2.feasible) is False
     assert float(r2.violation) == pytest.approx(float(jnp.max(r2.constraints)))

@@ -282,7 +282,7 @@ def test_minimum_tf_search_finds_the_shortest_robust_maneuver():
         us = jaxdp.plan_robust(m, s, config).us
         check = jaxdp.Check.with_step(0.02, tf, 40)
         rows = [jax.tree.map(lambda v, i=i: v[i], s.params) for i in range(3)]
-        return [bool(jaxdp.check_plan(us, m, p, settings.bounds, check).feasible) for p in rows]
+        return [bool(jaxdp.check_plan(us, m, p, settings.bounds, check).ok) for p in rows]
 
     assert all(feasible_on_every_sample(tf_min))
     assert not all(feasible_on_every_sample(tf_min / (1 + 3e-3)))

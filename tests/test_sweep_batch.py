@@ -83,7 +83,12 @@ def test_batch_equals_a_loop_of_single_plans(cases, batch):
         sc = cases.take(i)
         single = jaxdp.plan(sc.maneuver, P._replace(m=sc.payload_mass), CFG)
         np.testing.assert_allclose(batch.us[i], np.asarray(single.us), rtol=1e-9, atol=1e-9)
-    assert batch.ok.all()
+    # the verdict is the result's: LNT at N = 30 leaves more than 0.5 deg on some cases, and
+    # exactly those fail, for that reason (every case reaches its goal within the limits)
+    over = np.degrees(batch.residual_sway.max(axis=1)) > 0.5
+    assert over.any() and not over.all()
+    np.testing.assert_array_equal(~batch.ok, over)
+    assert {STATUS[int(s)] for s in batch.status[over]} == {"residual sway above tolerance"}
     # LNT removes most of the quintic's residual sway on these random maneuvers.
     assert np.median(batch.ratio.max(axis=1)) < 0.5
 
@@ -109,8 +114,10 @@ def test_a_failing_case_is_flagged_and_does_not_poison_the_batch(cases, batch):
     # The others are unchanged (to round-off: the evaluation's substeps follow the longest tf).
     np.testing.assert_allclose(r.residual_sway[keep], batch.residual_sway[keep], rtol=1e-6)
     s = summarize(r)
-    assert s["n"] == 6 and s["failures"] == 1 and s["ok"] == 5
+    failing = 1 + int((~batch.ok[keep]).sum())
+    assert s["n"] == 6 and s["failures"] == failing and s["ok"] == 6 - failing
     assert np.isfinite(s["ratio_median"]) and np.isfinite(s["ratio_p95"])
+    assert s["finite"] == 5  # the case that blew up is left out of the statistics
 
 
 def test_bad_scenarios_name_the_parameter(cases):
@@ -192,7 +199,7 @@ def test_coarse_check_matches_the_1_ms_check_and_reuses_the_planner_rollouts(cas
     fast = plan_batch(cases, CFG, chunk_size=6, keep_plans=True, progress=False,
                       check_dt=1 / 60)
     np.testing.assert_array_equal(fast.us, batch.us)
-    assert fast.ok.all()
+    np.testing.assert_array_equal(fast.status, batch.status)
     assert np.degrees(np.abs(fast.residual_sway - batch.residual_sway)).max() < 1e-3
     assert np.degrees(np.abs(fast.quintic_residual_sway - batch.quintic_residual_sway)).max() < 1e-2
     # N = 60, check_dt = 0.1 s >= tf / N: measure() of the planner's rollouts, window 60 x 1.

@@ -31,8 +31,16 @@ def test_summary_json_and_files(full):
         assert z["ratio"].shape == (10, 2) and z["q0"].shape == (10, 4)
         ok = z["status"] == 0
         np.testing.assert_allclose(z["ratio"], z["residual_sway"] / z["quintic_residual_sway"])
-        worst = z["ratio"][ok].max(axis=1)
+        worst = z["ratio"].max(axis=1)  # every case is finite: the statistics cover them all
         assert s["ratio_median"] == pytest.approx(np.median(worst))
+        assert s["ratio_max"] == pytest.approx(worst.max())
+        assert s["ratio_worst_case"] == int(np.argmax(worst))
+        assert s["ok_ratio_max"] == pytest.approx(worst[ok].max())
+        # LNT at N = 40 leaves more than 0.5 deg on some cases: those are the failures
+        sway_deg = np.degrees(z["residual_sway"].max(axis=1))
+        assert s["ok"] == ok.sum() and s["failures"] == (~ok).sum()
+        assert s["failure_reasons"]["residual sway above tolerance"] == np.sum(sway_deg > 0.5)
+        np.testing.assert_array_equal(~ok, sway_deg > 0.5)
     assert os.path.getsize(out / "histograms.png") > 0
 
 
@@ -96,7 +104,7 @@ def test_auto_chunk_size_and_its_resume(full, tmp_path, capsys):
     argv = [a if a != "4" else "auto" for a in ARGS] + ["--out", str(out), "--json", "-"]
     assert cli.main(argv) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["chunks"] == 1 and s["failures"] == 0  # 10 cases: one chunk, unprobed
+    assert s["chunks"] == 1 and s["failures"] == full[1]["failures"]  # one chunk, unprobed
     with np.load(out / "results.npz") as a, np.load(full[0] / "results.npz") as b:
         np.testing.assert_allclose(a["residual_sway"], b["residual_sway"], rtol=1e-12)
     # run again: the chunk size recorded in meta.json is kept, nothing is planned again

@@ -99,7 +99,7 @@ def test_search_finds_the_feasibility_boundary(search):
     r = search
     assert r.tf_min.shape == (3,) and list(r.status) == [0, 0, 1]
     ok = np.array([True, True, False])
-    assert np.all(r.report.feasible[ok])
+    assert np.all(r.report.ok[ok]) and np.all(r.report.feasible[ok])
     # an infeasible tf lies within rtol below tf_min (the bracket closed)
     assert np.all(r.tf_below[ok] > 0)
     assert np.all(r.tf_min[ok] / r.tf_below[ok] - 1 <= SETTINGS.rtol * (1 + 1e-9))
@@ -239,8 +239,9 @@ def test_cli_tf_search_json_and_files(search, tmp_path, capsys):
     rc = cli.main(["tf-search", "--maneuver", "A", "B", "C", "--method", "lnt",
                    "--discretization", "euler", "--steps", str(SEARCH_STEPS), "--json", "-",
                    "--out", str(out), "--no-progress"])
-    assert rc == 0
+    assert rc == 3  # C is infeasible: not every search converged
     s = json.loads(capsys.readouterr().out)
+    assert s["ok"] is False and s["ok_each"] == [True, True, False]
     assert s["hinge"] == "paper" and s["solver"] == "gramian" and "sim" not in s
     assert s["names"] == ["A", "B", "C"]
     assert s["status"] == ["converged", "converged", "infeasible"]
@@ -273,16 +274,22 @@ def test_cli_plan_reports_feasibility(tmp_path, capsys):
             "--no-files", "--quiet"]
     assert cli.main(argv) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["feasible"] is True and s["feasibility"]["violated"]["dp"] == []
+    assert s["ok"] is s["feasible"] is True and s["feasibility"]["violated"]["dp"] == []
+    assert s["verdict"] == {"ok": True, "finite": True, "valid": True, "converged": True,
+                            "feasible": True, "residual_sway_ok": True, "sway_ok": True,
+                            "terminal_error_ok": True, "reasons": []}
     # the quintic's slew at 1.875 * 45 / 3.5 deg/s of its 30 deg/s limit
     assert s["feasibility"]["limit_use"]["velocity"]["quintic"]["th1"] == pytest.approx(
         1.875 * 45 / 3.5 / 30, rel=1e-9)
     assert len(s["peak_velocity"]["dp"]) == 4 and s["limits"]["residual_sway_deg"] == 0.5
-    # LNT leaves about 0.49 deg: infeasible below that threshold (and the quintic's 9 deg)
-    assert cli.main(argv + ["--threshold", "0.4"]) == 0
+    # LNT leaves about 0.49 deg: not ok below that tolerance (and the quintic's 9 deg), exit 3,
+    # though within the limits
+    assert cli.main(argv + ["--threshold", "0.4"]) == 3
     s = json.loads(capsys.readouterr().out)
-    assert s["feasible"] is False and s["feasibility"]["violated"]["dp"] == [
-        "residual sway th5", "residual sway th6"] and s["feasibility"]["quintic"] is False
+    assert s["ok"] is False and s["feasible"] is True
+    assert s["feasibility"]["violated"]["dp"] == s["verdict"]["reasons"] == [
+        "residual sway th5", "residual sway th6"] and s["feasibility"]["ok"]["quintic"] is False
+    assert s["verdict"]["residual_sway_ok"] is False and s["verdict"]["terminal_error_ok"]
     assert cli.main(["plan", "--maneuver", "B", "--threshold", "-1"]) == 2
     assert "--threshold" in capsys.readouterr().err
 

@@ -22,6 +22,7 @@ from . import args as cli_args
 from .plan import plan_summary, setup, shaped_baseline
 from .report import (
     EXIT_FAILED,
+    EXIT_NOT_OK,
     PlanFailed,
     emit,
     error,
@@ -29,6 +30,7 @@ from .report import (
     finite_or_none,
     notice,
     row,
+    verdict_line,
 )
 
 __all__ = ["add_parser", "run", "format_evaluate_table", "MUJOCO_MISSING"]
@@ -69,8 +71,13 @@ sets the simulated payload, --payload-range LO HI plans robustly and bounds
 the mpc's estimate. JSON adds controller {kind, sensor_noise_deg, ...,
 payload_estimate_kg} and shaper {residual_sway_deg, ratio, tf_s}.
 
-exit codes: 0 ok, 2 bad input, 1 a plan that is not finite or a simulation
-  that diverged.
+The verdict (ok, verdict {...}) judges what the simulator measured: the DP
+plan within the actuator limits and the goal tolerance on the equations, and
+its residual sway in the simulator within the tolerance (0.5 deg).
+
+exit codes: 0 the DP plan's result is ok; 3 it is finite and written but not
+  ok (verdict.reasons); 1 a plan that is not finite or a simulation that
+  diverged; 2 bad input.
 
 example: jaxdp evaluate --maneuver B --json -
 """
@@ -243,7 +250,31 @@ def run(args) -> int:
     if not args.no_files:
         outdir = args.out or os.path.join("out", f"evaluate_{name}_{config.method}")
         summary["files"] = write_sim_files(outdir, m, summary, arrays, sim)
-    return emit(args, summary, format_evaluate_table)
+    return _emit_judged(args, summary)
+
+
+def _emit_judged(args, summary: dict) -> int:
+    """The verdict on the simulated result, the summary emitted, and the exit code."""
+    code = emit(args, simulated_verdict(summary), format_evaluate_table)
+    return code if summary["ok"] else EXIT_NOT_OK
+
+
+def simulated_verdict(summary: dict) -> dict:
+    """`summary` with its verdict judged on the simulator: the plan's verdict on the equations
+    (limits, goal; `verdict.equations_ok`), and the residual sway measured in the simulator
+    within the tolerance (`verdict.simulated_residual_sway_ok`; the equations' residual is
+    then not part of the verdict)."""
+    v = summary["verdict"]
+    bound = summary["limits"]["residual_sway_deg"]
+    sim_ok = bool(max(summary["residual_sway_deg"]["dp"]) <= bound)
+    reasons = [r for r in v["reasons"] if not r.startswith("residual sway")]
+    if not sim_ok:
+        reasons.append("residual sway in the simulator")
+    v.update(equations_ok=v["ok"], simulated_residual_sway_ok=sim_ok, reasons=reasons,
+             ok=bool(v["finite"] and v["feasible"] and v["sway_ok"] and v["terminal_error_ok"]
+                     and sim_ok))
+    summary["ok"] = v["ok"]
+    return summary
 
 
 def _sensor(args):
@@ -332,7 +363,7 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
                              np.stack([qr.residual_sway[0], dr.residual_sway[0]]),
                              np.array([diverged["quintic"], diverged["dp"]]))
         summary["files"] = write_sim_files(outdir, m, summary, arrays, sim)
-    return emit(args, summary, format_evaluate_table)
+    return _emit_judged(args, summary)
 
 
 def write_sim_files(outdir: str, m, summary: dict, arrays: dict, sim) -> dict:
@@ -424,6 +455,7 @@ def format_evaluate_table(summary: dict) -> str:
         b = s["shaper"]
         lines.append(row(f"{b['kind'].upper()} shaper (tf {b['tf_s']:.2f} s): residual [deg]",
                          r["quintic"][0], b["residual_sway_deg"][0], True, width=40))
+    lines.append(verdict_line(s["verdict"]))
     lines.append(
         f"time: plan {s['plan_seconds']:.4f} s (jitted), simulate {s['simulate_seconds']:.2f} s "
         "(both plans, command design included)"

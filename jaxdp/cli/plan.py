@@ -24,6 +24,7 @@ from . import args as cli_args
 from . import compiled
 from .report import (
     EXIT_FAILED,
+    EXIT_NOT_OK,
     PlanFailed,
     device_name,
     emit,
@@ -32,7 +33,10 @@ from .report import (
     finite_or_none,
     limits_json,
     notice,
+    optimizer_line,
     row,
+    verdict_json,
+    verdict_line,
 )
 
 __all__ = ["add_parser", "run", "plan_summary", "format_table"]
@@ -53,9 +57,12 @@ output (unless --no-files), in --out DIR:
 JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   (dp / quintic), peak_velocity {quintic, dp: {th1_deg_s, th2_deg_s, th3_deg_s,
   d4_m_s}}, peak_acceleration {.._deg_s2, d4_m_s2}, terminal_joint_error
-  {.._deg, d4_m}, terminal_joint_rate {.._deg_s, d4_m_s}, feasible (the DP plan
-  within the actuator limits, residual sway <= --threshold, sway <= --max-sway if
-  given, goal reached), feasibility {quintic, dp, violated {quintic, dp},
+  {.._deg, d4_m}, terminal_joint_rate {.._deg_s, d4_m_s}, ok (the verdict: the DP
+  plan finite, within the actuator limits, residual sway <= --threshold, sway <=
+  --max-sway if given, goal reached within the terminal tolerance), verdict {ok,
+  finite, valid, converged, feasible, residual_sway_ok, sway_ok,
+  terminal_error_ok, reasons (the bounds missed)}, feasible (the DP plan within
+  the actuator limits), feasibility {quintic, dp, ok {quintic, dp}, violated {quintic, dp},
   limit_use {velocity, acceleration} {quintic, dp: {th1, .., d4}} (peak / limit),
   peak_sway_deg}, limits {velocity_limit, acceleration_limit, terminal_tol
   (per joint, units in the keys), residual_sway_deg, max_sway_deg}, iterations,
@@ -75,7 +82,10 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   tf), feasible, limit_use {velocity, acceleration}; with --payload-range
   residual_sway_deg_by_payload, ratio_by_payload, worst_ratio}.
 
-exit codes: 0 ok, 2 bad input, 1 the plan or its simulation is not finite.
+exit codes: 0 the plan is ok; 3 it is finite and its files are written, but not
+  ok (see verdict.reasons); 1 the plan or its simulation is not finite; 2 bad
+  input. converged says whether the optimizer met --tol; a plan whose loop
+  stopped early but that meets the tolerances is ok.
 
 examples: jaxdp plan --maneuver B --steps 350 --json -
           jaxdp plan --maneuver B --payload-range 250 1500
@@ -146,7 +156,8 @@ def run(args) -> int:
     if not args.no_files:
         outdir = args.out or os.path.join("out", f"plan_{name}_{config.method}")
         summary["files"] = write_files(outdir, m, summary, arrays)
-    return emit(args, summary, format_table)
+    code = emit(args, summary, format_table)
+    return code if summary["ok"] else EXIT_NOT_OK
 
 
 def _timed(fn, *a):
@@ -350,6 +361,7 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     feasibility = {
         "quintic": bool(reports.feasible[0]),
         "dp": bool(reports.feasible[1]),
+        "ok": {label: bool(reports.ok[i]) for i, label in enumerate(labels)},
         "violated": {label: [n for n, g in zip(CONSTRAINT_NAMES, reports.constraints[i])
                              if not g <= 0] for i, label in enumerate(labels)},
         "limit_use": use,
@@ -383,6 +395,8 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
         "peak_acceleration": pair("peak_acceleration", "acceleration"),
         "terminal_joint_error": pair("terminal_joint_error", "position"),
         "terminal_joint_rate": pair("terminal_joint_rate", "rate"),
+        "ok": bool(reports.ok[1]),
+        "verdict": verdict_json(p, reports.constraints[1], bool(reports.ok[1])),
         "feasible": feasibility["dp"],
         "feasibility": feasibility,
         "limits": limits_json(params, bounds),
@@ -504,17 +518,11 @@ def format_table(summary: dict) -> str:
             unit = lin if j == LINEAR_JOINT else ang
             lines.append(row(f"{title} {name} [{unit}]", s[key]["quintic"][k], s[key]["dp"][k],
                              ratio))
-    n = s["iterations"]
-    if s["method"] == "iterated":
-        status = "converged" if s["converged"] else "NOT converged (raise --passes)"
-        passes = f"{n} iteration{'s' if n != 1 else ''}, {status}"
-    else:
-        passes = f"{n} {s['method'].upper()} pass{'es' if n != 1 else ''}"
-    lines.append(
-        f"DP: {passes}; cost {s['cost']:.4g}, terminal state error {s['terminal_state_error']:.3g}"
-    )
+    lines.append(f"DP: {optimizer_line(s)}; cost {s['cost']:.4g}, terminal state error "
+                 f"{s['terminal_state_error']:.3g}")
     if "feasibility" in s:
         lines.extend(_feasibility_lines(s))
+    lines.append(verdict_line(s["verdict"]))
     if "robust" in s:
         lines.extend(_robust_lines(s["robust"]))
     if "shaper" in s:
@@ -564,7 +572,7 @@ def _feasibility_lines(s: dict) -> list[str]:
         bound += f", sway <= {lim['max_sway_deg']:g} deg"
     lines = []
     for label in ("dp", "quintic"):
-        v = f["violated"][label]
+        v = [n for n in f["violated"][label] if n.startswith(("velocity", "acceleration"))]
         state = "feasible" if f[label] else "NOT feasible (" + ", ".join(v) + ")"
         vel, acc = f["limit_use"]["velocity"][label], f["limit_use"]["acceleration"][label]
         jv, ja = max(vel, key=vel.__getitem__), max(acc, key=acc.__getitem__)

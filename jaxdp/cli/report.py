@@ -1,8 +1,11 @@
-"""What the commands print and write: the JSON summary, the tables, the error line.
+"""What the commands print and write: the JSON summary, the tables, the verdict, the error line.
 
-Exit codes: `EXIT_OK` 0 success; `EXIT_USAGE` 2 bad input (argparse errors and values out of
-range, reported as ``jaxdp: error: <message>`` naming the flag); `EXIT_FAILED` 1 a plan or
-simulation that is not finite.
+Exit codes, the same for every command: `EXIT_OK` 0, every result ok (`jaxdp.limits`: finite,
+within the actuator limits and the sway and goal tolerances); `EXIT_FAILED` 1, a plan or
+simulation that is not finite; `EXIT_USAGE` 2, bad input (argparse errors and values out of
+range, reported as ``jaxdp: error: <message>`` naming the flag, before any work);
+`EXIT_NOT_OK` 3, the results are finite and written, but one is not ok (the summary's
+``verdict`` says which tolerance or limit it misses).
 """
 
 from __future__ import annotations
@@ -13,14 +16,64 @@ import sys
 
 from .. import io, units
 
-__all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "PlanFailed", "error", "notice", "emit", "row",
+__all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_NOT_OK", "PlanFailed", "verdict_json",
+           "verdict_line", "optimizer_line", "error", "notice", "emit", "row",
            "finite_or_none", "device_name", "limits_json", "files_line"]
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NOT_OK = 0, 1, 2, 3
 
 
 class PlanFailed(RuntimeError):
     """The plan or its evaluation is not finite (exit code 1)."""
+
+
+def verdict_json(plan, constraints, ok: bool) -> dict:
+    """The verdict of one plan, each part on its own: finite, converged (the optimizer met its
+    tolerance), feasible (actuator limits), residual_sway_ok and terminal_error_ok (the
+    tolerances), ok (all of them but converged: a plan whose loop stopped early but meets
+    the tolerances is ok), and `reasons`, the constraints it misses (`CONSTRAINT_NAMES`)."""
+    import numpy as np
+
+    from ..limits import CONSTRAINT_NAMES
+
+    g = np.asarray(constraints, float)
+    met = lambda names: bool(all(g[CONSTRAINT_NAMES.index(n)] <= 0 for n in names))
+    return {
+        "ok": bool(ok),
+        "finite": bool(plan.finite) and bool(np.all(np.isfinite(g))),
+        "valid": bool(plan.valid),
+        "converged": bool(plan.converged),
+        "feasible": bool(np.all(g[:8] <= 0)),
+        "residual_sway_ok": met(("residual sway th5", "residual sway th6")),
+        "sway_ok": met(("sway th5", "sway th6")),
+        "terminal_error_ok": met(("terminal error",)),
+        "reasons": [n for n, v in zip(CONSTRAINT_NAMES, g) if not v <= 0],
+    }
+
+
+def verdict_line(v: dict) -> str:
+    """"verdict: ok" or "verdict: NOT ok (<the constraints missed>)"."""
+    if v["ok"]:
+        return "verdict: ok (finite, within the limits and the tolerances)"
+    return "verdict: NOT ok (" + ", ".join(v["reasons"] or ["not finite"]) + ")"
+
+
+def optimizer_line(s: dict) -> str:
+    """How the optimizer ended, from a plan summary: passes and whether it converged."""
+    n, method = s["iterations"], s["method"]
+    if method == "lnt":
+        return "1 LNT pass (one LQ solve)"
+    if method == "lcsi":
+        state = ("converged" if s["converged"] else
+                 "NOT converged: the cost still changes between passes")
+        return f"{n} LCSI pass{'es' if n != 1 else ''}, {state}"
+    if s["converged"]:
+        state = "converged"
+    elif n < s["passes"]:
+        state = "NOT converged: no step lowered the cost (stalled)"
+    else:
+        state = "NOT converged: out of passes (raise --passes)"
+    return f"{n} iteration{'s' if n != 1 else ''}, {state}"
 
 
 def error(message: str) -> None:

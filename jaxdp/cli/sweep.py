@@ -51,8 +51,19 @@ output, in --out DIR (rerun the same command on it to resume an interrupted swee
   summary.json     the summary (also --json FILE)
   histograms.png   distribution of the residual-sway ratios
 
-JSON keys: n, failures, failure_reasons, ratio_median, ratio_p95, ratio_max
-  (the worse of th5, th6 of DP / quintic residual sway, ok cases), plans_per_second
+A case is ok when its plan is finite, within the actuator limits, reaches the
+goal (1e-3 rad or m) and leaves at most --tolerance-deg of residual sway on the
+equations; a failure is a case that is not ok, counted by its first reason
+(invalid input, plan not finite, simulation not finite, residual sway above
+tolerance, goal missed, limits exceeded; limits_exceeded_quintic_too counts the
+cases whose tf is too short even for the quintic). Whether the optimizer
+converged is reported beside it (not_converged, not_converged_but_ok).
+
+JSON keys: n, ok, failures, failure_reasons, failed_cases (the first 20 indices),
+  not_converged, not_converged_but_ok, ratio_median, ratio_p95, ratio_max,
+  ratio_worst_case (the worse of th5, th6 of DP / quintic residual sway, over every
+  finite case; worst_case its index), ok_ratio_median, ok_ratio_p95, ok_ratio_max,
+  ok_ratio_worst_case (over the ok cases), tolerance_deg, plans_per_second
   (after the first chunk; with a single chunk compilation included, and
   plans_per_second_includes_compile true), plans_per_second_with_compile, settings,
   device; with
@@ -147,6 +158,10 @@ def add_parser(sub) -> None:
                    ">= 0 (default 0.1)")
     g.add_argument("--latency", type=int, default=1,
                    help="--controller: the sample's age in 60 Hz ticks, >= 0 (default 1)")
+    w.add_argument("--tolerance-deg", type=float, default=0.5, metavar="DEG",
+                   help="a case is ok when its residual sway (max |th5|, |th6| over the 6 s "
+                   "after tf, on the equations) is at most this [deg], > 0 (default 0.5), its "
+                   "goal reached and its plan within the actuator limits")
     w.add_argument("--out", metavar="DIR", default=None,
                    help="folder (default out/sweep_<N>_seed<SEED>); rerun on it to resume")
     cli_args.add_force_argument(w)
@@ -178,7 +193,8 @@ def settings_from_args(args):
                          samples=args.samples, placement=args.placement,
                          robust_form=args.robust_form, controller=args.controller,
                          sensor_noise_deg=args.sensor_noise, latency=args.latency,
-                         shaper=args.shaper, shaper_timing=args.shaper_timing).validate()
+                         shaper=args.shaper, shaper_timing=args.shaper_timing,
+                         tolerance_deg=args.tolerance_deg).validate()
 
 
 def run(args) -> int:
@@ -216,11 +232,23 @@ def format_sweep_table(s: dict) -> str:
         f"jaxdp sweep: {s['n']} maneuvers (seed {s['settings']['scenarios']['seed']}), method "
         f"{planner['method']}, N = {planner['steps']}, {s['settings']['dtype']} on "
         f"{s['device_count']} x {s['device']}",
-        f"failures: {s['failures']} ({reasons})",
-        f"residual-sway ratio DP / quintic (worse of th5, th6): median "
+        f"ok: {s['ok']} of {s['n']} (residual sway <= {s['tolerance_deg']:g} deg, goal "
+        f"reached, within the limits); failures: {s['failures']} ({reasons})"
+        + (f", first cases {s['failed_cases'][:8]}" if s["failures"] else ""),
+        *([f"  limits exceeded where the quintic exceeds them too (tf shorter than the "
+           f"actuators allow for the move; jaxdp tf-search finds the shortest): "
+           f"{s['limits_exceeded_quintic_too']}"] if s.get("limits_exceeded_quintic_too")
+          else []),
+        f"residual-sway ratio DP / quintic (worse of th5, th6), every finite case: median "
         f"{fmt(s['ratio_median'], '.3g')}, p95 {fmt(s['ratio_p95'], '.3g')}, max "
-        f"{fmt(s['ratio_max'], '.3g')}",
+        f"{fmt(s['ratio_max'], '.3g')} (case {fmt(s['ratio_worst_case'], 'd')})",
     ]
+    if s["failures"]:
+        lines.append(f"  ok cases only: median {fmt(s['ok_ratio_median'], '.3g')}, p95 "
+                     f"{fmt(s['ok_ratio_p95'], '.3g')}, max {fmt(s['ok_ratio_max'], '.3g')}")
+    if s.get("not_converged"):
+        lines.append(f"optimizer not converged: {s['not_converged']} cases "
+                     f"({s['not_converged_but_ok']} of them ok)")
     if s.get("sim"):
         c = s.get("controller")
         how = (f"{s['settings']['command']} 60 Hz command" if c is None else

@@ -12,6 +12,7 @@ from ..model.state import JOINT_NAMES
 from . import args as cli_args
 from .report import (
     EXIT_FAILED,
+    EXIT_NOT_OK,
     device_name,
     emit,
     error,
@@ -24,7 +25,7 @@ from .report import (
 __all__ = ["add_parser", "run", "format_tf_search_table"]
 
 EPILOG = """\
-A plan is feasible when its joint rates and accelerations stay within the crane's
+A tf is feasible (its plan ok) when its joint rates and accelerations stay within the crane's
 limits (CraneParams.velocity_limit, acceleration_limit; assumed defaults: slew
 30 deg/s and 30 deg/s^2, lift 20 and 25, fold 25 and 30, telescope 0.8 m/s and
 1 m/s^2), its residual sway (max |th5|, |th6| over [tf, tf + 6 s], nonlinear model,
@@ -44,7 +45,8 @@ JSON keys: names, tf_min [s] (one per maneuver; null if none), status (converged
   tf found below tf_min), tf_warm (quintic at the limits), tf_lower, tf_upper (search
   interval), residual_sway_deg [[th5, th6]], peak_velocity, peak_acceleration (SI, one
   per joint), limit_use_velocity, limit_use_acceleration (peak / limit), peak_sway_deg,
-  binding (the constraint closest to its bound at tf_min), feasible, gradient_steps,
+  binding (the constraint closest to its bound at tf_min), ok (every maneuver
+  converged), ok_each, feasible (the plan at tf_min within the actuator limits), gradient_steps,
   probes, distance_m, settings, limits, seconds, device, files.
 
 With --payload-range LO HI the plan at each tf is the robust plan for payloads in
@@ -53,8 +55,10 @@ feasible only if it is on every payload sample: the shortest robust maneuver. Th
 JSON then has robust {payload_range_kg, samples, placement, form,
 sample_payloads_kg}, and its residual sway and limit use are the worst sample's.
 
-exit codes: 0 ok (also when some maneuvers are infeasible: see status), 2 bad input,
-  1 no finite plan at all.
+exit codes: 0 every maneuver's search converged (ok: a verified tf_min with an
+  infeasible tf within 0.1 % below it, or tf_min at the lower bound); 3 some did
+  not (infeasible, iteration limit or not finite: see status; ok_each says
+  which); 1 no finite plan at all; 2 bad input.
 
 examples: jaxdp tf-search --maneuver A B C --json -
           jaxdp tf-search --n 20 --seed 1 --method lnt --steps 100
@@ -225,6 +229,8 @@ def run(args) -> int:
         "limit_use_acceleration": use(cons[:, 4:8] + 1.0),
         "peak_sway_deg": rows(rep.peak_sway, units.DEG_PER_RAD),
         "binding": binding,
+        "ok": bool(np.all(codes == 0)),
+        "ok_each": [bool(v) for v in codes == 0],
         "feasible": [bool(v) for v in np.asarray(rep.feasible)],
         "gradient_steps": np.asarray(r.gradient_steps).astype(int).tolist(),
         "probes": np.asarray(r.probes).astype(int).tolist(),
@@ -303,7 +309,8 @@ def run(args) -> int:
         error("no finite plan was found for any maneuver; try another --method or --steps")
         emit(args, summary, format_tf_search_table, write_summary_file=False)
         return EXIT_FAILED
-    return emit(args, summary, format_tf_search_table)
+    code = emit(args, summary, format_tf_search_table)
+    return code if summary["ok"] else EXIT_NOT_OK
 
 
 def format_tf_search_table(s: dict) -> str:

@@ -9,10 +9,16 @@ the devices, a progress bar over the chunks, `on_chunk(start, stop, chunk_result
 and, with a `jaxdp.batching.ChunkStore`, resumable.
 
 Failures never poison the batch: cases are independent under vmap, and each carries a
-`status` (`STATUS`): 0 ok; 1 the plan is not finite; 2 the iterated method did not converge
-within its passes; 3 the simulation of the plan or the quintic is not finite. `ok` is
-status == 0; the values of a failed case are kept as they came (NaN included) for inspection,
-and summaries (`summarize`) count failures and use only ok cases.
+`status` (`STATUS`), judged on the result, the first that applies of: 1 the maneuver or the
+crane is not physical (`jaxdp.model.validity`); 2 the plan is not finite; 3 the simulation
+of the plan or the quintic is not finite; 4 residual sway above the tolerance
+(`SafetyBounds.residual_sway_deg`, 0.5 deg by default); 5 the goal missed (a joint's terminal
+error above `SafetyBounds.terminal_tol`); 6 the actuator limits exceeded; 7 the sway during
+the maneuver above `SafetyBounds.max_sway_deg` (where set). `ok` is status == 0. Whether
+the optimizer converged is reported beside it (`converged`), not in it: a plan whose loop
+stopped early but that meets the tolerances is ok. The values of a failed case are kept as
+they came (NaN included) for inspection; `summarize` reports the ratio statistics over every
+finite case and over the ok cases, and names the worst case.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from .. import batching, validation
+from ..limits import SafetyBounds, limit_report
 from ..metrics import Check, judge
 from ..model.params import CraneParams
 from ..planning.planner import PlannerConfig, plan
@@ -36,6 +43,7 @@ from .scenarios import Scenarios, validate_scenarios
 __all__ = [
     "BatchResult",
     "STATUS",
+    "case_status",
     "plan_batch",
     "summarize",
     "batch_check",
@@ -48,7 +56,9 @@ __all__ = [
 ]
 
 #: Meaning of `BatchResult.status`.
-STATUS = {0: "ok", 1: "plan not finite", 2: "not converged", 3: "simulation not finite"}
+STATUS = {0: "ok", 1: "invalid input", 2: "plan not finite", 3: "simulation not finite",
+          4: "residual sway above tolerance", 5: "goal missed", 6: "limits exceeded",
+          7: "sway above max_sway"}
 
 
 class BatchResult(NamedTuple):
@@ -61,7 +71,11 @@ class BatchResult(NamedTuple):
       terminal_error: |x_N - x_f| of the plan's own rollout (B,).
       terminal_joint_error: max |q(tf) - qf| in the check (B,) [rad or m].
       peak_velocity: max |joint rate| per joint (B, 4).
-      iterations: DP passes taken (B,); converged: (B,) bool.
+      violation: the plan's largest normalized constraint (`jaxdp.limits`; <= 0: ok) (B,).
+      quintic_feasible: the quintic of the same maneuver is within the actuator limits (B,)
+        (where it is not, tf is shorter than the actuators allow for the move).
+      iterations: DP passes taken (B,); converged: the optimizer met its tolerance (B,) bool
+        (`Plan.converged`; not part of `ok`).
       status: (B,) int, see `STATUS`; ok: status == 0.
       us: the plans' held accelerations (B, N, 4), or None unless keep_plans.
     """
@@ -77,6 +91,8 @@ class BatchResult(NamedTuple):
     status: Int[np.ndarray, " B"]
     ok: Bool[np.ndarray, " B"]
     us: Float[np.ndarray, "B N 4"] | None = None
+    violation: Float[np.ndarray, " B"] | None = None
+    quintic_feasible: Bool[np.ndarray, " B"] | None = None
 
     @classmethod
     def from_arrays(cls, arrays: dict) -> BatchResult:
@@ -85,18 +101,34 @@ class BatchResult(NamedTuple):
         return cls(**fields, ok=np.asarray(arrays["status"]) == 0)
 
 
+def case_status(valid, plan_finite, simulated_finite, constraints):
+    """`STATUS` of one case from its verdict's parts: the first that applies (the module
+    docstring), 0 if none; `constraints` the plan's `LimitReport.constraints`."""
+    g = constraints
+    met = lambda sl: jnp.all(g[sl] <= 0.0)
+    conditions = (~valid, ~plan_finite, ~(simulated_finite & jnp.all(jnp.isfinite(g))),
+                  ~met(slice(8, 10)), ~met(slice(12, 13)), ~met(slice(0, 8)),
+                  ~met(slice(10, 12)))
+    status = jnp.array(0)
+    for code in range(len(conditions), 0, -1):  # the first condition wins
+        status = jnp.where(conditions[code - 1], code, status)
+    return status.astype(jnp.int32)
+
+
 def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, keep_plans: bool,
-          samples: ParameterSamples | None = None, form: str = "samples"):
+          samples: ParameterSamples | None = None, form: str = "samples",
+          bounds: SafetyBounds = SafetyBounds()):
     p = params._replace(m=mass)
     dp = plan(m, p, config) if samples is None else robust_plan_on(m, samples, p, config, form)
     # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
-    both = jax.vmap(
-        lambda xs, us: judge(xs, us, m, p, check, config.substeps, config.unroll)[0]
+    metrics, trajectory = jax.vmap(
+        lambda xs, us: judge(xs, us, m, p, check, config.substeps, config.unroll)
     )(jnp.stack([dp.xs, dp.nominal_xs]), jnp.stack([dp.us, dp.nominal_us]))
-    md, mq = jax.tree.map(lambda v: v[0], both), jax.tree.map(lambda v: v[1], both)
-    status = jnp.where(
-        ~dp.finite, 1, jnp.where(~dp.converged, 2, jnp.where(~(md.finite & mq.finite), 3, 0))
-    )
+    md, mq = jax.tree.map(lambda v: v[0], metrics), jax.tree.map(lambda v: v[1], metrics)
+    reports = jax.vmap(lambda mm, tt: limit_report(mm, tt, config.steps, p, bounds))(
+        metrics, trajectory)
+    report = jax.tree.map(lambda v: v[0], reports)
+    status = case_status(dp.valid, dp.finite, md.finite & mq.finite, report.constraints)
     out = dict(
         residual_sway=md.residual_sway,
         quintic_residual_sway=mq.residual_sway,
@@ -104,19 +136,22 @@ def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, kee
         terminal_error=dp.terminal_error[-1],
         terminal_joint_error=jnp.max(md.terminal_joint_error),
         peak_velocity=md.peak_velocity,
+        violation=report.violation,
+        quintic_feasible=reports.feasible[1],
         iterations=dp.iterations,
         converged=dp.converged,
-        status=status.astype(jnp.int32),
+        status=status,
     )
     if keep_plans:
         out["us"] = dp.us
     return out
 
 
-@functools.partial(jax.jit, static_argnames=("config", "check", "keep_plans", "form"))
-def _plan_chunk(m, mass, params, config, check, keep_plans, samples=None, form="samples"):
+@functools.partial(jax.jit, static_argnames=("config", "check", "keep_plans", "form", "bounds"))
+def _plan_chunk(m, mass, params, config, check, keep_plans, samples=None, form="samples",
+                bounds=SafetyBounds()):
     return jax.vmap(lambda mi, wi: _case(mi, wi, params, config, check, keep_plans, samples,
-                                         form))(m, mass)
+                                         form, bounds))(m, mass)
 
 
 def batch_check(scenarios: Scenarios, config: PlannerConfig, check_dt: float = 1e-3) -> Check:
@@ -127,11 +162,11 @@ def batch_check(scenarios: Scenarios, config: PlannerConfig, check_dt: float = 1
 
 def chunk_planner(config: PlannerConfig, params: CraneParams, check: Check,
                   keep_plans: bool = False, samples: ParameterSamples | None = None,
-                  form: str = "samples") -> Callable:
+                  form: str = "samples", bounds: SafetyBounds = SafetyBounds()) -> Callable:
     """The function `plan_batch` maps over chunks: Scenarios chunk -> dict of per-case arrays
-    (`BatchResult`'s fields but `ok`; "us" only with keep_plans)."""
+    (`BatchResult`'s fields but `ok`; "us" only with keep_plans), judged against `bounds`."""
     return lambda sc: _plan_chunk(sc.maneuver, sc.payload_mass, params, config, check,
-                                  keep_plans, samples, form)
+                                  keep_plans, samples, form, bounds)
 
 
 # --------------------------------------------------------------------------- chunk sizing
@@ -269,6 +304,7 @@ def plan_batch(
     check_dt: float = 1e-3,
     samples: ParameterSamples | None = None,
     form: str = "samples",
+    bounds: SafetyBounds = SafetyBounds(),
 ) -> BatchResult:
     """Plan and judge every case of `scenarios` (see the module docstring).
 
@@ -296,6 +332,7 @@ def plan_batch(
         plan for them (`jaxdp.plan_robust`), judged with the case's own payload, which the
         plan is not told; terminal_error is then the samples' largest.
       form: the robust plan's form, "samples" or "sensitivity" (with `samples` only).
+      bounds: the tolerances of an ok case (`jaxdp.limits.SafetyBounds`; static).
 
     Returns:
       `BatchResult` (NumPy arrays).
@@ -303,6 +340,7 @@ def plan_batch(
     config = PlannerConfig(*config).validate()
     validate_scenarios(scenarios, params)
     validation.choice("form", form, FORMS)
+    bounds = SafetyBounds(*bounds).validate()
     if samples is not None:
         validate_samples(samples)
     check = batch_check(scenarios, config, check_dt)
@@ -312,7 +350,8 @@ def plan_batch(
     report = None
     if on_chunk is not None:
         report = lambda lo, hi, out: on_chunk(lo, hi, BatchResult.from_arrays(out))
-    out = batching.map_chunks(chunk_planner(config, params, check, keep_plans, samples, form),
+    out = batching.map_chunks(chunk_planner(config, params, check, keep_plans, samples, form,
+                                            bounds),
                               scenarios,
                               chunk_size=chunk_size, devices=devices, progress=progress,
                               desc="planning", on_chunk=report, store=store)
@@ -320,26 +359,45 @@ def plan_batch(
 
 
 def summarize(result: BatchResult) -> dict:
-    """Failures and the distribution of residual-sway ratios over the ok cases (JSON-able)."""
+    """Failures with their reasons, and the residual-sway ratios (a case's worse of th5, th6)
+    over every finite case (`ratio_*`) and over the ok cases (`ok_ratio_*`), with the worst
+    case's index (JSON-able)."""
     ok = np.asarray(result.ok, bool)
     status = np.asarray(result.status)
-    worst = np.max(result.ratio[ok], axis=1) if ok.any() else np.zeros(0)
+    ratio = np.max(np.asarray(result.ratio, float), axis=1)
+    finite = np.isfinite(ratio) & (status != 1)  # (an unphysical case's numbers mean nothing)
 
     def q(p, v):
         return float(np.percentile(v, p)) if v.size else None
 
+    def stats(mask, prefix):
+        v = ratio[mask]
+        worst = int(np.flatnonzero(mask)[np.argmax(v)]) if v.size else None
+        return {f"{prefix}median": q(50, v), f"{prefix}p95": q(95, v),
+                f"{prefix}max": float(v.max()) if v.size else None,
+                f"{prefix}worst_case": worst}
+
     counts = {STATUS[k]: int(np.sum(status == k)) for k in STATUS if k}
+    over = status == 6
+    quintic_over = ~np.asarray(result.quintic_feasible, bool) if result.quintic_feasible \
+        is not None else np.zeros_like(over)
+    residual_deg = np.degrees(np.max(np.asarray(result.residual_sway, float), axis=1))
+    converged = np.asarray(result.converged, bool)
     return {
         "n": int(ok.size),
         "ok": int(ok.sum()),
         "failures": int((~ok).sum()),
         "failure_reasons": counts,
-        "ratio_median": q(50, worst),
-        "ratio_p95": q(95, worst),
-        "ratio_max": float(worst.max()) if worst.size else None,
-        "ratio_median_th5_th6": [q(50, result.ratio[ok, j]) for j in range(2)],
-        "ratio_p95_th5_th6": [q(95, result.ratio[ok, j]) for j in range(2)],
-        "residual_deg_median": q(50, np.degrees(np.max(result.residual_sway[ok], axis=1))
-                                 if ok.any() else np.zeros(0)),
-        "iterations_mean": float(np.mean(result.iterations[ok])) if ok.any() else None,
+        "failed_cases": np.flatnonzero(~ok)[:20].tolist(),
+        "limits_exceeded_quintic_too": int((over & quintic_over).sum()),
+        "finite": int(finite.sum()),
+        **stats(finite, "ratio_"),
+        **stats(ok, "ok_ratio_"),
+        "ratio_median_th5_th6": [q(50, result.ratio[finite, j]) for j in range(2)],
+        "ratio_p95_th5_th6": [q(95, result.ratio[finite, j]) for j in range(2)],
+        "residual_deg_median": q(50, residual_deg[finite]),
+        "residual_deg_max": float(residual_deg[finite].max()) if finite.any() else None,
+        "not_converged": int((~converged).sum()),
+        "not_converged_but_ok": int((~converged & ok).sum()),
+        "iterations_mean": float(np.mean(result.iterations[finite])) if finite.any() else None,
     }

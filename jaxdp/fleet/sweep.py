@@ -104,6 +104,9 @@ class SweepSettings(NamedTuple):
       shaper, shaper_timing: with a controller, also the quintic shaped by a two-mode
         shaper (`jaxdp.planning.shaping`) designed for the plans' payload (the middle of
         `payload_range`).
+      tolerance_deg: a case is ok when its residual sway on the equations is at most this
+        [deg] (`jaxdp.limits.SafetyBounds.residual_sway_deg`), its goal reached and its
+        plan within the actuator limits (`jaxdp.fleet.STATUS`).
     """
 
     scenarios: RandomScenarios
@@ -124,6 +127,7 @@ class SweepSettings(NamedTuple):
     latency: int = 1
     shaper: str | None = None
     shaper_timing: str = "extended"
+    tolerance_deg: float = 0.5
 
     def validate(self) -> SweepSettings:
         """Raise `SettingError` naming the field; return the settings with every default
@@ -170,7 +174,17 @@ class SweepSettings(NamedTuple):
             if self.controller is None:
                 raise v.SettingError("shaper", "shaper needs controller (the shaped quintic "
                                      "runs through the controller's command path)")
+        self.bounds()
         return self._replace(scenarios=scen, planner=planner, check_dt=check_dt, **fields)
+
+    def bounds(self):
+        """The tolerances of an ok case (`jaxdp.limits.SafetyBounds`)."""
+        from ..limits import SafetyBounds
+
+        try:
+            return SafetyBounds(residual_sway_deg=self.tolerance_deg).validate()
+        except validation.SettingError as e:
+            raise e.renamed("tolerance_deg") from None
 
     def plan_params(self) -> CraneParams:
         """The crane every plan assumes: `params` with plan_payload, or the middle of
@@ -384,7 +398,7 @@ def _run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool, devices
 
     t0 = time.perf_counter()
     planner = chunk_planner(config, params, check, keep_plans=bool(s.evaluate),
-                            samples=s.robust_samples(), form=s.robust_form)
+                            samples=s.robust_samples(), form=s.robust_form, bounds=s.bounds())
     if s.plan_payload is not None:  # every plan for one payload, the drawn one the actual
         known = planner
         planner = lambda sc: known(sc._replace(
@@ -443,7 +457,10 @@ def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks) -> dict:
     result = BatchResult.from_arrays(r) if r.get("status") is not None else None
     summary = summarize(result) if result is not None else {
         "n": 0, "ok": 0, "failures": 0, "failure_reasons": {STATUS[k]: 0 for k in STATUS if k},
-        "ratio_median": None, "ratio_p95": None, "ratio_max": None}
+        "failed_cases": [], "not_converged": 0, "not_converged_but_ok": 0,
+        "limits_exceeded_quintic_too": 0,
+        **{f"{p}{k}": None for p in ("ratio_", "ok_ratio_")
+           for k in ("median", "p95", "max", "worst_case")}}
     pct = lambda v, p: float(np.percentile(v, p)) if v.size else None
     planned = sum(n for n, _ in times)
     steady = times[1:] if len(times) > 1 else times
@@ -451,10 +468,15 @@ def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks) -> dict:
     dev = jax.devices()[0]
     out = {
         "command": "sweep",
-        **{k: summary[k] for k in ("n", "failures", "failure_reasons", "ratio_median",
-                                   "ratio_p95", "ratio_max")},
+        **{k: summary[k] for k in ("n", "ok", "failures", "failure_reasons", "failed_cases",
+                                   "limits_exceeded_quintic_too", "not_converged",
+                                   "not_converged_but_ok")},
+        **{f"{p}{k}": summary[f"{p}{k}"] for p in ("ratio_", "ok_ratio_")
+           for k in ("median", "p95", "max", "worst_case")},
         "ratio_definition": "max over th5, th6 of DP residual sway / quintic residual sway, "
-                            "on jaxdp's equations, ok cases only",
+                            "on jaxdp's equations: ratio_* over every finite case, ok_ratio_* "
+                            "over the ok cases; *_worst_case the index of the largest",
+        "tolerance_deg": s.tolerance_deg,
         "plans_per_second": steady_n / steady_t if steady_t > 0 else None,
         # With one chunk planned in this run there is no call without compilation to time.
         "plans_per_second_includes_compile": len(times) == 1,
@@ -469,8 +491,8 @@ def _summary(r: dict, s: SweepSettings, times, wall, start, n_chunks) -> dict:
         "jax_version": jax.__version__,
     }
     if s.evaluate and "sim_ratio" in r:
-        ok = r["status"] == 0
-        good = ok & ~r["sim_diverged"]
+        planned = ~np.isin(r["status"], (1, 2))  # a plan was made for the case
+        good = planned & ~r["sim_diverged"] & np.all(np.isfinite(r["sim_ratio"]), axis=1)
         sw = np.max(r["sim_ratio"][good], axis=1) if good.any() else np.zeros(0)
         out.update(sim=s.evaluate, sim_diverged=int(r["sim_diverged"].sum()),
                    sim_ratio_median=pct(sw, 50), sim_ratio_p95=pct(sw, 95),

@@ -3,7 +3,8 @@
 `params`: the crane's constants (Fig. 1, Table I) and its assumed ranges and limits;
 `state`: where each value sits in the state and input of eqs. 23-24; `kinematics`: the boom
 tip and the grapple's point masses (eqs. 1-9); `dynamics`: the sway equations (eqs. 10-11) as
-xdot = f(x, u); `maneuvers`: point-to-point tasks, the paper's A, B and C (Tables II-III).
+xdot = f(x, u); `maneuvers`: point-to-point tasks, the paper's A, B and C (Tables II-III);
+`validity`: which maneuvers and cranes are physical.
 """
 
 from . import state as state
@@ -21,3 +22,5 @@ from .maneuvers import maneuver as maneuver
 from .maneuvers import validate_maneuver as validate_maneuver
 from .params import HINGES as HINGES
 from .params import CraneParams as CraneParams
+from .validity import physically_valid as physically_valid
+from .validity import validate_params as validate_params

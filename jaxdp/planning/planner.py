@@ -48,6 +48,7 @@ from .. import validation
 from ..integrate import simulate
 from ..model.maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
 from ..model.params import CraneParams
+from ..model.validity import physically_valid, validate_params
 from . import lq, models
 from .linearize import DISCRETIZATIONS
 from .lq import SOLVERS
@@ -147,8 +148,16 @@ class Plan(NamedTuple):
         (for "lnt", one pass; for "iterated", entries after convergence repeat).
       terminal_error: |x_N - x_f| of the nonlinear rollout after each pass.
       iterations: passes taken (iterated: until converged).
-      converged: iterated: relative cost decrease fell below tol; LNT/LCSI: True.
+      converged: the optimizer met its tolerance `tol` (`PlannerConfig`). Iterated: the
+        last accepted step lowered Gamma by at most tol |Gamma|, or no step was accepted
+        and the Gauss-Newton model predicts at most that decrease from a full step (a
+        stationary point); a loop that stalls away from one, or runs out of passes, is not
+        converged. LCSI: the last pass changed Gamma by at most tol |Gamma|. LNT: True
+        (one exact LQ solve; nothing iterates). Whether the plan is any good is the
+        verdict's (`jaxdp.limits.check_plan`'s `ok`), not this flag's.
       finite: every value of the plan is finite.
+      valid: the maneuver and the crane are physical (`jaxdp.model.validity`); False flags
+        a case under vmap/jit whose inputs were never validated.
     """
 
     us: Float[Array, "*batch N 4"]
@@ -161,6 +170,7 @@ class Plan(NamedTuple):
     iterations: Int[Array, "*batch"]
     converged: Bool[Array, "*batch"]
     finite: Bool[Array, "*batch"]
+    valid: Bool[Array, "*batch"]
 
 
 def _effort_weight(h, config: PlannerConfig):
@@ -183,6 +193,11 @@ def problem_cost(
     if scale is not None:
         err = scale * err
     return 0.5 * w * jnp.sum((us - ref_us) ** 2) + 0.5 * config.penalty * err @ err
+
+
+def _within_tol(decrease, cost, tol):
+    """|decrease| <= tol |cost|, False where either is not finite."""
+    return jnp.isfinite(decrease) & jnp.isfinite(cost) & (jnp.abs(decrease) <= tol * jnp.abs(cost))
 
 
 def _scaled(scale, A, B):
@@ -288,14 +303,17 @@ def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig,
 
         (xs, us), (cost, finals) = jax.lax.scan(lcsi_pass, (x_start, u_start), None,
                                                 length=config.passes)
-        iterations, converged = jnp.array(config.passes), jnp.array(True)
+        iterations = jnp.array(config.passes)
+        previous = cost_of(x_start, u_start, jnp.zeros_like(u_start)) if config.passes == 1 \
+            else cost[-2]
+        converged = _within_tol(previous - cost[-1], cost[-1], config.tol)
 
     else:  # iterated LNT
 
         alphas = jnp.asarray(_LINE_SEARCH, x0.dtype)
 
         def gauss_newton_step(carry):
-            xs_hat, us_hat, J, _, count = carry
+            xs_hat, us_hat, J, _, _, count = carry
             # Line search over forward passes: open loop u_hat + alpha du (du from the
             # linear model, as in LNT; robust far from the optimum) and, with the Riccati
             # solver, closed loop u_hat + alpha k + K (x - x_hat) (iLQR; faster near it).
@@ -318,18 +336,30 @@ def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig,
             xs_new = jnp.where(accept, trial_xs[best], xs_hat)
             us_new = jnp.where(accept, trial_us[best], us_hat)
             J_new = jnp.where(accept, Js[best], J)
-            done_new = (J - J_new) <= config.tol * jnp.abs(J)
-            return xs_new, us_new, J_new, done_new, count + 1
+            # Converged: an accepted step that lowered Gamma by at most tol |Gamma|, or, where
+            # none was accepted, a full step the Gauss-Newton model itself expects to gain at
+            # most that (the first-order rollout along it): a stationary point. A stall away
+            # from one ends the loop unconverged. (A branch: a single plan only forms the
+            # first-order rollout when no step was accepted.)
+            def stationary():
+                _, dxs = jax.jvp(sim, (us_hat,), (step.v,))
+                predicted = J - cost_of(xs_hat + dxs, us_hat + step.v, ubar)
+                return _within_tol(predicted, J, config.tol)
+
+            converged = jax.lax.cond(accept, lambda: _within_tol(J - J_new, J, config.tol),
+                                     stationary)
+            return xs_new, us_new, J_new, accept & ~converged, converged, count + 1
 
         def iteration(carry, _):
-            # Once converged, later iterations are skipped: a real branch for a single plan
-            # on the CPU (early exit), a select under vmap; differentiable either way.
-            carry = jax.lax.cond(carry[3], lambda c: c, gauss_newton_step, carry)
+            # Once stopped (converged or stalled), later iterations are skipped: a real branch
+            # for a single plan on the CPU (early exit), a select under vmap; differentiable
+            # either way.
+            carry = jax.lax.cond(carry[3], gauss_newton_step, lambda c: c, carry)
             return carry, (carry[2], carry[0][-1])
 
         J0 = cost_of(x_start, u_start, ubar)
-        init = (x_start, u_start, J0, jnp.array(False), jnp.array(0))
-        (xs, us, _, converged, iterations), (cost, finals) = jax.lax.scan(
+        init = (x_start, u_start, J0, jnp.array(True), jnp.array(False), jnp.array(0))
+        (xs, us, _, _, converged, iterations), (cost, finals) = jax.lax.scan(
             iteration, init, None, length=config.passes
         )
 
@@ -345,7 +375,7 @@ def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
     err = jnp.linalg.norm(opt.final_states - x_goal[None], axis=-1)
     finite = jnp.all(jnp.isfinite(opt.us)) & jnp.all(jnp.isfinite(opt.xs))
     return Plan(opt.us, opt.xs, ubar, opt.nominal_xs, h, opt.cost, err, opt.iterations,
-                opt.converged, finite)
+                opt.converged, finite, physically_valid(m, params))
 
 
 def _plan_full_precision(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
@@ -383,6 +413,8 @@ def plan(
       (50, 4)
     """
     config = PlannerConfig(*config).validate()
+    if _is_concrete(params):
+        validate_params(params)
     if _is_concrete(maneuver):
         validate_maneuver(maneuver, params)
     return _plan_jit(maneuver, params, config)

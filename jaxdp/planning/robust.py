@@ -44,6 +44,7 @@ from .. import validation
 from ..integrate import simulate
 from ..model.maneuvers import Maneuver, goal_state, initial_state, validate_maneuver
 from ..model.params import CraneParams
+from ..model.validity import physically_valid, validate_params
 from . import models
 from .planner import Plan, PlannerConfig, _is_concrete, _nominal_inputs, _optimize
 
@@ -184,6 +185,7 @@ class RobustPlan(NamedTuple):
       cost: the robust cost after each pass (the form's: samples' or first-order), (passes,).
       terminal_error: |x_N - x_f| of each sample's nonlinear rollout of the final plan, (S,).
       iterations, converged, finite: as `Plan`'s.
+      valid: the maneuver and every sample's crane are physical (`jaxdp.model.validity`).
     """
 
     us: Float[Array, "*batch N 4"]
@@ -196,6 +198,7 @@ class RobustPlan(NamedTuple):
     iterations: Int[Array, "*batch"]
     converged: Bool[Array, "*batch"]
     finite: Bool[Array, "*batch"]
+    valid: Bool[Array, "*batch"]
 
 
 def _as_arrays(params: CraneParams, dtype) -> CraneParams:
@@ -227,8 +230,9 @@ def _plan_robust_impl(m: Maneuver, samples: ParameterSamples, config: PlannerCon
     xs, nominal_xs = per_sample(opt.us), per_sample(ubar)
     err = jnp.linalg.norm(xs[:, -1] - x_goal[None], axis=-1)
     finite = jnp.all(jnp.isfinite(opt.us)) & jnp.all(jnp.isfinite(xs))
+    valid = jnp.all(jax.vmap(lambda p: physically_valid(m, p))(params))
     return RobustPlan(opt.us, xs, ubar, nominal_xs, h, opt.cost, err, opt.iterations,
-                      opt.converged, finite)
+                      opt.converged, finite, valid)
 
 
 def robust_plan_on(m: Maneuver, samples: ParameterSamples, params: CraneParams,
@@ -241,7 +245,7 @@ def robust_plan_on(m: Maneuver, samples: ParameterSamples, params: CraneParams,
     run = lambda us: simulate(x0, us, r.h, params, config.substeps, unroll=config.unroll)
     worst = jnp.full_like(r.cost, jnp.max(r.terminal_error))
     return Plan(r.us, run(r.us), r.nominal_us, run(r.nominal_us), r.h, r.cost, worst,
-                r.iterations, r.converged, r.finite)
+                r.iterations, r.converged, r.finite, r.valid & physically_valid(m, params))
 
 
 def _plan_robust_full_precision(m, samples, config, form):
@@ -277,6 +281,7 @@ def validate_samples(samples: ParameterSamples) -> ParameterSamples:
             raise validation.SettingError(
                 name, f"params.{name} must be the same for every sample (the crane's joints "
                 "and actuators are not uncertain), got different rows")
+    validate_params(samples.params)  # every sample's masses, lengths and dampers physical
     return samples
 
 

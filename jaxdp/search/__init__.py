@@ -1,4 +1,5 @@
-"""The minimum maneuver time: the shortest tf whose plan is feasible.
+"""The minimum maneuver time: the shortest tf whose plan is ok (within the actuator limits and
+the sway and goal bounds, `jaxdp.limits`).
 
 `tf`: the gradient-based search (forward-mode slopes of smooth surrogates, an optax step, a
 polish on the true metrics), one maneuver (`search_tf`) or a batch (`search_tf_batch`);

@@ -1,8 +1,9 @@
 """The shortest safe maneuver: gradient-based search for the minimum tf.
 
 For a maneuver (q0, qf, initial sway) and a planner (`PlannerConfig`, N fixed, h = tf / N),
-find the smallest maneuver time tf whose DP plan is **feasible** (`jaxdp.limits`): joint
-rates and accelerations within `CraneParams.velocity_limit` / `acceleration_limit`, residual
+find the smallest maneuver time tf whose DP plan is **ok** (`jaxdp.limits`; in this module
+a tf is called feasible when its plan is ok): joint rates and accelerations within
+`CraneParams.velocity_limit` / `acceleration_limit`, residual
 sway at most `SafetyBounds.residual_sway_deg` (default 0.5 deg) on the nonlinear model,
 optionally the sway during the maneuver at most `max_sway_deg`, and the goal reached:
 
@@ -328,6 +329,7 @@ def _report(us, xss, plan_finite, m, rows, config, bounds, check):
         report = limit_report(metrics, trajectory, config.steps, params, bounds)
         finite = report.finite & plan_finite
         return report._replace(finite=finite, feasible=report.feasible & finite,
+                               ok=report.ok & finite,
                                violation=jnp.where(finite, report.violation, jnp.inf))
 
     if xss.shape[0] == 1:
@@ -566,7 +568,7 @@ def _search(m, params, config, settings, check, form="samples"):
 
     def body(st: _State) -> _State:
         g, dg, rep = _probe(st.s, m, params, config, settings, check, slopes, form)
-        t, v, feas = jnp.exp(st.s), rep.violation, rep.feasible
+        t, v, feas = jnp.exp(st.s), rep.violation, rep.ok
         # the true bracket: every probe counts, gradient steps included
         better = feas & (t < st.hi)
         hi, v_hi = jnp.where(better, t, st.hi), jnp.where(better, v, st.v_hi)

@@ -1,0 +1,93 @@
+"""Which inputs are physical: one set of rules, checked two ways.
+
+A crane (`CraneParams`) is physical when its masses m, m0, its lengths l0, l1, l2, a2, a3 and g
+are finite and > 0, its dampers b5, b6 finite and >= 0, and hinge_coupling in [0, 1]. A maneuver
+is physical when q0, qf, tf and sway0 are finite, tf > 0, q0 and qf lie within the crane's joint
+ranges (`CraneParams.joint_lower` .. `joint_upper`) and the initial sway angles th5, th6 within
+(-90, 90) deg (eqs. 4-9 have the grapple below the tip).
+
+* `violations(maneuver, params)` gives each rule's mask (traced: works under `jax.vmap` and
+  `jax.jit`); `physically_valid` is their conjunction, one bool per case, which the planners
+  return as `Plan.valid` and the batch path turns into a per-case status, leaving the other
+  cases untouched.
+* `validate_params` raises a `SettingError` naming the field and its allowed range, for
+  concrete values (the public entry points call it before any work; `validate_maneuver` does
+  the same for a maneuver).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool
+
+from ..validation import SettingError
+from .maneuvers import Maneuver
+from .params import CraneParams
+
+__all__ = ["POSITIVE", "NONNEGATIVE", "violations", "physically_valid", "validate_params"]
+
+#: CraneParams fields that must be finite and > 0 (masses [kg], lengths [m], g [m/s^2]).
+POSITIVE = ("m", "m0", "l0", "l1", "l2", "a2", "a3", "g")
+#: CraneParams fields that must be finite and >= 0 (the dampers [N m s/rad]).
+NONNEGATIVE = ("b5", "b6")
+
+
+def _param_masks(params: CraneParams, xp):
+    out = {}
+    for name in POSITIVE:
+        v = xp.asarray(getattr(params, name))
+        out[name] = ~(xp.isfinite(v) & (v > 0))
+    for name in NONNEGATIVE:
+        v = xp.asarray(getattr(params, name))
+        out[name] = ~(xp.isfinite(v) & (v >= 0))
+    c = xp.asarray(params.hinge_coupling)
+    out["hinge_coupling"] = ~((c >= 0) & (c <= 1))
+    return out
+
+
+def _maneuver_masks(m: Maneuver, params: CraneParams, xp):
+    q0, qf, tf, sway0 = (xp.asarray(v) for v in m)
+    lo, hi = xp.asarray(params.joint_lower), xp.asarray(params.joint_upper)
+    outside = lambda q: ~(xp.isfinite(q) & (q >= lo) & (q <= hi))
+    return {
+        "tf": ~(xp.isfinite(tf) & (tf > 0)),
+        "q0": outside(q0).any(axis=-1),
+        "qf": outside(qf).any(axis=-1),
+        "sway0": ~(xp.isfinite(sway0).all(axis=-1)
+                   & (xp.abs(sway0[..., [0, 2]]) < math.pi / 2).all(axis=-1)),
+    }
+
+
+def violations(maneuver: Maneuver, params: CraneParams = CraneParams()) -> dict[str, Array]:
+    """Each rule's mask, True where it is broken: the maneuver's fields (tf, q0, qf, sway0;
+    shape the maneuver's batch) and the crane's (`POSITIVE`, `NONNEGATIVE`, hinge_coupling;
+    shape the field's). Traced (jit, vmap)."""
+    return {**_maneuver_masks(maneuver, params, jnp), **_param_masks(params, jnp)}
+
+
+def physically_valid(maneuver: Maneuver, params: CraneParams = CraneParams()) -> Bool[Array, ""]:
+    """Whether a maneuver and its crane are physical (the module docstring's rules), shape ().
+    Traced: vmap it over a batch for one bool per case."""
+    ok = jnp.array(True)
+    for mask in violations(maneuver, params).values():
+        ok = ok & ~jnp.any(mask)
+    return ok
+
+
+def validate_params(params: CraneParams) -> None:
+    """Raise `SettingError` naming the first unphysical field of concrete `params` (and, for a
+    field with a batch axis, its first bad case)."""
+    for name, mask in _param_masks(params, np).items():
+        mask = np.asarray(mask)
+        if not mask.any():
+            continue
+        value = np.asarray(getattr(params, name), float)
+        case = int(np.flatnonzero(mask.reshape(-1))[0])
+        where = f" (case {case})" if value.ndim else ""
+        allowed = ("finite and > 0" if name in POSITIVE else
+                   "finite and >= 0" if name in NONNEGATIVE else "within [0, 1]")
+        raise SettingError(f"params.{name}", f"params.{name} must be {allowed}, got "
+                           f"{float(value.reshape(-1)[case])!r}{where}")
