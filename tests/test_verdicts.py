@@ -177,3 +177,17 @@ def test_statistics_cover_every_finite_case_and_name_the_worst(judged):
     assert s["ratio_max"] == pytest.approx(ratio[:2].max())
     assert s["ratio_worst_case"] == int(np.argmax(ratio[:2]))
     assert s["ok_ratio_max"] == pytest.approx(ratio[0]) and s["ok_ratio_worst_case"] == 0
+
+
+def test_a_batch_refused_for_one_bad_case_names_its_index():
+    from jaxdp.model.maneuvers import validate_maneuver
+
+    ms = jax.tree.map(lambda v: np.stack([np.asarray(v)] * 5), B)
+    q0 = ms.q0.copy()
+    q0[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"q0 must be finite, got \[0.0, nan, .*\] \(case 3\)"):
+        validate_maneuver(ms._replace(q0=q0))
+    with pytest.raises(ValueError, match=r"tf must be > 0 s, got -1.0 \(case 2\)"):
+        validate_maneuver(ms._replace(tf=np.array([3.5, 3.5, -1.0, 3.5, 3.5])))
+    with pytest.raises(ValueError, match=r"qf must have shape \(\.\.\., 4\), got \(5, 3\)"):
+        validate_maneuver(ms._replace(qf=ms.qf[:, :3]))

@@ -135,7 +135,12 @@ def validate_maneuver(m: Maneuver, params: CraneParams = CraneParams()) -> None:
                                f"{v.shape}")
     for name, v in (("q0", q0), ("qf", qf), ("tf", tf), ("sway0", sway0)):
         if not np.all(np.isfinite(v)):
-            raise SettingError(name, f"{name} must be finite, got {shown(v)}")
+            bad = ~np.isfinite(v if name != "tf" else v[..., None])
+            case, _ = _first_bad(bad)
+            if case is None:
+                raise SettingError(name, f"{name} must be finite, got {shown(v)}")
+            one = v.reshape(-1, *v.shape[len(lead):])[case]
+            raise SettingError(name, f"{name} must be finite, got {shown(one)} (case {case})")
     if np.any(tf <= 0):
         bad = np.flatnonzero(tf.reshape(-1) <= 0)[0]
         where = f" (case {int(bad)})" if tf.ndim else ""
