@@ -191,3 +191,11 @@ def test_a_batch_refused_for_one_bad_case_names_its_index():
         validate_maneuver(ms._replace(tf=np.array([3.5, 3.5, -1.0, 3.5, 3.5])))
     with pytest.raises(ValueError, match=r"qf must have shape \(\.\.\., 4\), got \(5, 3\)"):
         validate_maneuver(ms._replace(qf=ms.qf[:, :3]))
+
+
+def test_malformed_crane_fields_are_errors_naming_them():
+    for kw, match in ((dict(velocity_limit=(0.5, 0.3, 0.4)), r"params\.velocity_limit must have 4"),
+                      (dict(joint_lower=(0.0, 0.0)), r"params\.joint_lower must have 4"),
+                      (dict(m=np.ones(3)), r"params\.m must be a single number")):
+        with pytest.raises(ValueError, match=match):
+            jaxdp.plan(B, P._replace(**kw))

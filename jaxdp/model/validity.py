@@ -27,12 +27,15 @@ from ..validation import SettingError
 from .maneuvers import Maneuver
 from .params import CraneParams
 
-__all__ = ["POSITIVE", "NONNEGATIVE", "violations", "physically_valid", "validate_params"]
+__all__ = ["POSITIVE", "NONNEGATIVE", "PER_JOINT", "violations", "physically_valid",
+           "validate_params"]
 
 #: CraneParams fields that must be finite and > 0 (masses [kg], lengths [m], g [m/s^2]).
 POSITIVE = ("m", "m0", "l0", "l1", "l2", "a2", "a3", "g")
 #: CraneParams fields that must be finite and >= 0 (the dampers [N m s/rad]).
 NONNEGATIVE = ("b5", "b6")
+#: CraneParams fields with one entry per joint (th1, th2, th3, d4).
+PER_JOINT = ("joint_lower", "joint_upper", "velocity_limit", "acceleration_limit")
 
 
 def _param_masks(params: CraneParams, xp):
@@ -77,9 +80,26 @@ def physically_valid(maneuver: Maneuver, params: CraneParams = CraneParams()) ->
     return ok
 
 
-def validate_params(params: CraneParams) -> None:
-    """Raise `SettingError` naming the first unphysical field of concrete `params` (and, for a
-    field with a batch axis, its first bad case)."""
+def validate_params(params: CraneParams, scalar: bool = False) -> None:
+    """Raise `SettingError` naming the first malformed or unphysical field of concrete
+    `params` (and, for a field with a batch axis, its first bad case): the per-joint fields
+    (`PER_JOINT`) must have 4 entries, and with `scalar` (one crane, as `jaxdp.plan` takes it)
+    every other field must be a single number."""
+    for name in PER_JOINT:
+        shape = np.shape(getattr(params, name))
+        if shape[:1] != (4,):
+            raise SettingError(f"params.{name}", f"params.{name} must have 4 entries (th1, th2, "
+                               f"th3, d4), got shape {shape}")
+    if scalar:
+        for name in params._fields:
+            shape = np.shape(getattr(params, name))
+            if name not in PER_JOINT and shape != ():
+                raise SettingError(f"params.{name}", f"params.{name} must be a single number "
+                                   f"for one plan (vmap over a batch of cranes), got shape "
+                                   f"{shape}")
+            if name in PER_JOINT and shape != (4,):
+                raise SettingError(f"params.{name}", f"params.{name} must have shape (4,) for "
+                                   f"one plan, got {shape}")
     for name, mask in _param_masks(params, np).items():
         mask = np.asarray(mask)
         if not mask.any():

@@ -414,7 +414,7 @@ def plan(
     """
     config = PlannerConfig(*config).validate()
     if _is_concrete(params):
-        validate_params(params)
+        validate_params(params, scalar=True)
     if _is_concrete(maneuver):
         validate_maneuver(maneuver, params)
     return _plan_jit(maneuver, params, config)
