@@ -323,6 +323,14 @@ def test_evaluate_with_a_controller_on_an_unknown_payload(tmp_path):
     assert max(s["shaper"]["residual_sway_deg"]) < max(r["quintic"])
     assert s["diverged"] == {"quintic": False, "dp": False, "shaper": False}
     assert os.path.getsize(s["files"]["npz"]) > 0
+    # the verdict judges what the simulator measured, and the files carry the same verdict
+    v = s["verdict"]
+    assert v["simulated_residual_sway_ok"] is (max(r["dp"]) <= 0.5)
+    assert v["ok"] is s["ok"] is (v["simulated_residual_sway_ok"] and v["feasible"]
+                                  and v["terminal_error_ok"])
+    assert not any(reason.startswith("residual sway th") for reason in v["reasons"])
+    with np.load(s["files"]["npz"]) as z:
+        assert json.loads(str(z["info"]))["verdict"] == v
 
 
 def test_compile_cache_is_filled_then_reused(tmp_path):

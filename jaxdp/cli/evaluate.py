@@ -243,6 +243,7 @@ def run(args) -> int:
         simulate_seconds=sim_seconds,
     )
     summary["units"]["residual_sway_deg"] = "deg (th5, th6), measured in the simulator"
+    simulated_verdict(summary)
     if sim.diverged.any() or not np.all(np.isfinite(res)):
         error(f"the simulation diverged (quintic {bool(sim.diverged[0])}, dp "
               f"{bool(sim.diverged[1])}); try a lower --bandwidth")
@@ -254,8 +255,9 @@ def run(args) -> int:
 
 
 def _emit_judged(args, summary: dict) -> int:
-    """The verdict on the simulated result, the summary emitted, and the exit code."""
-    code = emit(args, simulated_verdict(summary), format_evaluate_table)
+    """The summary (its verdict judged on the simulator: `simulated_verdict`) emitted, and the
+    exit code."""
+    code = emit(args, summary, format_evaluate_table)
     return code if summary["ok"] else EXIT_NOT_OK
 
 
@@ -348,6 +350,7 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
                              "residual_sway_deg": res["shaper"].tolist(),
                              "ratio": ratio(res["shaper"])}
     summary["units"]["residual_sway_deg"] = "deg (th5, th6), measured in the simulator"
+    simulated_verdict(summary)
     if any(diverged.values()) or not all(np.all(np.isfinite(v)) for v in res.values()):
         error(f"the simulation diverged ({diverged}); try a lower --bandwidth")
         return EXIT_FAILED
