@@ -177,12 +177,6 @@ def _indent(lines: list[str], n: int = 4) -> list[str]:
     return [(" " * n + line) if line else "" for line in lines]
 
 
-def _scrub(text: str) -> str:
-    """Internal bookkeeping references in embedded files ("(issue 3, item 9)") dropped."""
-    text = re.sub(r"\s*\((?:issue|item)s? \d[^()]*\)", "", text)
-    return text
-
-
 def _neutralize_links(text: str, root: str, base: str) -> str:
     """Links in embedded Markdown: figures point to the copied figure, other repository
     files become code spans (the site does not hold them), URLs stay."""
@@ -357,7 +351,7 @@ def _file_block(path: str, root: str, level: int) -> list[str]:
     if path.endswith(".md"):
         with open(path, encoding="utf-8") as f:
             text = f.read()
-        text = _neutralize_links(_scrub(text), root, os.path.dirname(path))
+        text = _neutralize_links(text, root, os.path.dirname(path))
         out += [f"`{rel}`:", "", _demote_headings(text, level), ""]
     elif path.endswith(".json"):
         out += [f"`{rel}` ([download]({DATA_URI}/{_rel(path, _state['results_dir'])})):", ""]
@@ -408,13 +402,13 @@ def build_results(root: str) -> str:
         table_rows, sections = [], []
         for n, row in enumerate(rows, 1):
             anchor = f"result-{n}"
-            question = _neutralize_links(_scrub(row.get("question", "")), root, exp) or f"row {n}"
+            question = _neutralize_links(row.get("question", ""), root, exp) or f"row {n}"
             cells = [f"[{question}](#{anchor})"]
             for c in cols[1:]:
                 if c in ("script", "results", "figure"):
                     cells.append(_cell_links(row.get(c, ""), root, exp, anchor))
                 else:
-                    cells.append(_neutralize_links(_scrub(row.get(c, "")), root, exp) or " ")
+                    cells.append(_neutralize_links(row.get(c, ""), root, exp) or " ")
             table_rows.append(cells)
             sec = [f"### {re.sub(r'[`*]', '', question)} {{#{anchor}}}", ""]
             for c in ("script", "machine") + tuple(extra):
@@ -425,7 +419,7 @@ def build_results(root: str) -> str:
                         else f"`{_shown_path(p, root, exp)}` **missing**"
                         for p in _cell_paths(v))
                 elif v:
-                    v = _neutralize_links(_scrub(v), root, exp)
+                    v = _neutralize_links(v, root, exp)
                 if v:
                     sec.append(f"- **{c}**: {v}")
             sec.append("")
