@@ -53,6 +53,10 @@ __all__ = [
     "SafetyBounds",
     "LimitReport",
     "CONSTRAINT_NAMES",
+    "ACTUATORS",
+    "RESIDUAL_SWAY",
+    "SWAY",
+    "TERMINAL",
     "plan_peaks",
     "soft_abs_max",
     "constraint_vector",
@@ -71,6 +75,9 @@ CONSTRAINT_NAMES = (
     + tuple(f"acceleration {j}" for j in state.JOINT_NAMES)
     + ("residual sway th5", "residual sway th6", "sway th5", "sway th6", "terminal error")
 )
+#: The groups of `CONSTRAINT_NAMES`, slices of the constraint vector: the actuator limits (a
+#: feasible plan meets these), the residual sway, the sway during the maneuver, the goal.
+ACTUATORS, RESIDUAL_SWAY, SWAY, TERMINAL = slice(0, 8), slice(8, 10), slice(10, 12), slice(12, 13)
 
 
 class SafetyBounds(NamedTuple):
@@ -215,7 +222,7 @@ def _report(peaks_v, peaks_a, residual, peak_sway, term_err, finite, params, bou
     g = constraint_vector(peaks_v, peaks_a, residual, peak_sway, term_err, params, bounds)
     finite = finite & jnp.all(jnp.isfinite(g))
     violation = jnp.where(finite, jnp.max(g), jnp.inf)
-    within = finite & jnp.all(g[:8] <= 0.0)
+    within = finite & jnp.all(g[ACTUATORS] <= 0.0)
     return LimitReport(
         peak_velocity=peaks_v,
         peak_acceleration=peaks_a,

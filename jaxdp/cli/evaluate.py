@@ -266,10 +266,12 @@ def simulated_verdict(summary: dict) -> dict:
     (limits, goal; `verdict.equations_ok`), and the residual sway measured in the simulator
     within the tolerance (`verdict.simulated_residual_sway_ok`; the equations' residual is
     then not part of the verdict)."""
+    from ..limits import CONSTRAINT_NAMES, RESIDUAL_SWAY
+
     v = summary["verdict"]
     bound = summary["limits"]["residual_sway_deg"]
     sim_ok = bool(max(summary["residual_sway_deg"]["dp"]) <= bound)
-    reasons = [r for r in v["reasons"] if not r.startswith("residual sway")]
+    reasons = [r for r in v["reasons"] if r not in CONSTRAINT_NAMES[RESIDUAL_SWAY]]
     if not sim_ok:
         reasons.append("residual sway in the simulator")
     v.update(equations_ok=v["ok"], simulated_residual_sway_ok=sim_ok, reasons=reasons,

@@ -566,13 +566,15 @@ def _robust_lines(r: dict) -> list[str]:
 
 
 def _feasibility_lines(s: dict) -> list[str]:
+    from ..limits import ACTUATORS, CONSTRAINT_NAMES
+
     f, lim = s["feasibility"], s["limits"]
     bound = f"residual sway <= {lim['residual_sway_deg']:g} deg"
     if lim["max_sway_deg"] is not None:
         bound += f", sway <= {lim['max_sway_deg']:g} deg"
     lines = []
     for label in ("dp", "quintic"):
-        v = [n for n in f["violated"][label] if n.startswith(("velocity", "acceleration"))]
+        v = [n for n in f["violated"][label] if n in CONSTRAINT_NAMES[ACTUATORS]]
         state = "feasible" if f[label] else "NOT feasible (" + ", ".join(v) + ")"
         vel, acc = f["limit_use"]["velocity"][label], f["limit_use"]["acceleration"][label]
         jv, ja = max(vel, key=vel.__getitem__), max(acc, key=acc.__getitem__)

@@ -34,19 +34,19 @@ def verdict_json(plan, constraints, ok: bool) -> dict:
     the tolerances is ok), and `reasons`, the constraints it misses (`CONSTRAINT_NAMES`)."""
     import numpy as np
 
-    from ..limits import CONSTRAINT_NAMES
+    from ..limits import ACTUATORS, CONSTRAINT_NAMES, RESIDUAL_SWAY, SWAY, TERMINAL
 
     g = np.asarray(constraints, float)
-    met = lambda names: bool(all(g[CONSTRAINT_NAMES.index(n)] <= 0 for n in names))
+    met = lambda group: bool(np.all(g[group] <= 0))
     return {
         "ok": bool(ok),
         "finite": bool(plan.finite) and bool(np.all(np.isfinite(g))),
         "valid": bool(plan.valid),
         "converged": bool(plan.converged),
-        "feasible": bool(np.all(g[:8] <= 0)),
-        "residual_sway_ok": met(("residual sway th5", "residual sway th6")),
-        "sway_ok": met(("sway th5", "sway th6")),
-        "terminal_error_ok": met(("terminal error",)),
+        "feasible": met(ACTUATORS),
+        "residual_sway_ok": met(RESIDUAL_SWAY),
+        "sway_ok": met(SWAY),
+        "terminal_error_ok": met(TERMINAL),
         "reasons": [n for n, v in zip(CONSTRAINT_NAMES, g) if not v <= 0],
     }
 

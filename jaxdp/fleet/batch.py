@@ -33,7 +33,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from .. import batching, validation
-from ..limits import SafetyBounds, limit_report
+from ..limits import ACTUATORS, RESIDUAL_SWAY, SWAY, TERMINAL, SafetyBounds, limit_report
 from ..metrics import Check, judge
 from ..model.params import CraneParams
 from ..planning.planner import PlannerConfig, plan
@@ -105,10 +105,9 @@ def case_status(valid, plan_finite, simulated_finite, constraints):
     """`STATUS` of one case from its verdict's parts: the first that applies (the module
     docstring), 0 if none; `constraints` the plan's `LimitReport.constraints`."""
     g = constraints
-    met = lambda sl: jnp.all(g[sl] <= 0.0)
+    met = lambda group: jnp.all(g[group] <= 0.0)
     conditions = (~valid, ~plan_finite, ~(simulated_finite & jnp.all(jnp.isfinite(g))),
-                  ~met(slice(8, 10)), ~met(slice(12, 13)), ~met(slice(0, 8)),
-                  ~met(slice(10, 12)))
+                  ~met(RESIDUAL_SWAY), ~met(TERMINAL), ~met(ACTUATORS), ~met(SWAY))
     status = jnp.array(0)
     for code in range(len(conditions), 0, -1):  # the first condition wins
         status = jnp.where(conditions[code - 1], code, status)
