@@ -18,7 +18,8 @@ from ..validation import SettingError, shown
 from . import state
 from .params import CraneParams
 
-__all__ = ["Maneuver", "maneuver", "MANEUVERS", "initial_state", "goal_state", "validate_maneuver"]
+__all__ = ["Maneuver", "maneuver", "MANEUVERS", "initial_state", "goal_state",
+           "maneuver_violations", "validate_maneuver"]
 
 _DEG = math.pi / 180.0
 
@@ -115,13 +116,31 @@ def _first_bad(bad):
     return (case if bad.ndim > 1 else None), j
 
 
+def maneuver_violations(m: Maneuver, params: CraneParams = CraneParams(), xp=jnp) -> dict:
+    """The rules of a physical maneuver, each as a mask, True where broken (non-finite values
+    included): ``tf`` (> 0, shape the batch), ``q0`` and ``qf`` (within
+    params.joint_lower .. joint_upper, one entry a joint: (..., 4)), ``sway0`` (th5, th6 within
+    (-90, 90) deg and finite rates: (..., 2)). `xp`: jax.numpy (traced: jit, vmap; what
+    `jaxdp.model.validity` uses) or numpy (`validate_maneuver`)."""
+    q0, qf, tf, sway0 = (xp.asarray(v) for v in m)
+    lo, hi = xp.asarray(params.joint_lower), xp.asarray(params.joint_upper)
+    outside = lambda q: ~(xp.isfinite(q) & (q >= lo) & (q <= hi))
+    angles, rates = sway0[..., [0, 2]], sway0[..., [1, 3]]
+    return {
+        "tf": ~(xp.isfinite(tf) & (tf > 0)),
+        "q0": outside(q0),
+        "qf": outside(qf),
+        "sway0": ~(xp.isfinite(angles) & (xp.abs(angles) < math.pi / 2) & xp.isfinite(rates)),
+    }
+
+
 def validate_maneuver(m: Maneuver, params: CraneParams = CraneParams()) -> None:
     """Raise `SettingError` (a ValueError) naming the field if a concrete maneuver is invalid.
 
     Checks shapes (q0, qf, sway0 (..., 4) and tf (...) with the same leading axes), finiteness,
     tf > 0, start and goal joints within params.joint_lower .. params.joint_upper, and initial
-    sway angles within (-90, 90) deg. Works on a single maneuver or a batch; for a batch the
-    message names the first bad case.
+    sway angles within (-90, 90) deg (the rules of `maneuver_violations`). Works on a single
+    maneuver or a batch; for a batch the message names the first bad case.
     """
     q0, qf, tf, sway0 = (np.asarray(v, dtype=float) for v in m)
     for name, v in (("q0", q0), ("qf", qf), ("sway0", sway0)):
@@ -141,13 +160,15 @@ def validate_maneuver(m: Maneuver, params: CraneParams = CraneParams()) -> None:
                 raise SettingError(name, f"{name} must be finite, got {shown(v)}")
             one = v.reshape(-1, *v.shape[len(lead):])[case]
             raise SettingError(name, f"{name} must be finite, got {shown(one)} (case {case})")
-    if np.any(tf <= 0):
-        bad = np.flatnonzero(tf.reshape(-1) <= 0)[0]
+    # every value finite: the rules' masks now mark only what is out of range
+    broken = maneuver_violations(Maneuver(q0, qf, tf, sway0), params, np)
+    if np.any(broken["tf"]):
+        bad = np.flatnonzero(broken["tf"].reshape(-1))[0]
         where = f" (case {int(bad)})" if tf.ndim else ""
         raise SettingError("tf", f"tf must be > 0 s, got {float(tf.reshape(-1)[bad])!r}{where}")
     lo, hi = np.asarray(params.joint_lower, float), np.asarray(params.joint_upper, float)
     for name, v in (("q0", q0), ("qf", qf)):
-        bad = (v < lo) | (v > hi)
+        bad = broken[name]
         if np.any(bad):
             case, j = _first_bad(bad)
             unit, scale = ("m", 1.0) if j == state.LINEAR_JOINT else ("deg", 1 / _DEG)
@@ -157,7 +178,7 @@ def validate_maneuver(m: Maneuver, params: CraneParams = CraneParams()) -> None:
                 name, f"{name}[{state.JOINT_NAMES[j]}] = {value:.6g} {unit}{where} is outside the "
                 f"crane's range [{lo[j] * scale:.6g}, {hi[j] * scale:.6g}] {unit}")
     angles = sway0[..., [0, 2]]
-    bad = np.abs(angles) >= math.pi / 2
+    bad = broken["sway0"]
     if np.any(bad):
         case, j = _first_bad(bad)
         where = "" if case is None else f" (case {case})"

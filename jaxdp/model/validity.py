@@ -17,14 +17,12 @@ ranges (`CraneParams.joint_lower` .. `joint_upper`) and the initial sway angles 
 
 from __future__ import annotations
 
-import math
-
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool
 
 from ..validation import SettingError
-from .maneuvers import Maneuver
+from .maneuvers import Maneuver, maneuver_violations
 from .params import CraneParams
 
 __all__ = ["POSITIVE", "NONNEGATIVE", "PER_JOINT", "violations", "physically_valid",
@@ -51,24 +49,13 @@ def _param_masks(params: CraneParams, xp):
     return out
 
 
-def _maneuver_masks(m: Maneuver, params: CraneParams, xp):
-    q0, qf, tf, sway0 = (xp.asarray(v) for v in m)
-    lo, hi = xp.asarray(params.joint_lower), xp.asarray(params.joint_upper)
-    outside = lambda q: ~(xp.isfinite(q) & (q >= lo) & (q <= hi))
-    return {
-        "tf": ~(xp.isfinite(tf) & (tf > 0)),
-        "q0": outside(q0).any(axis=-1),
-        "qf": outside(qf).any(axis=-1),
-        "sway0": ~(xp.isfinite(sway0).all(axis=-1)
-                   & (xp.abs(sway0[..., [0, 2]]) < math.pi / 2).all(axis=-1)),
-    }
-
-
 def violations(maneuver: Maneuver, params: CraneParams = CraneParams()) -> dict[str, Array]:
     """Each rule's mask, True where it is broken: the maneuver's fields (tf, q0, qf, sway0;
     shape the maneuver's batch) and the crane's (`POSITIVE`, `NONNEGATIVE`, hinge_coupling;
     shape the field's). Traced (jit, vmap)."""
-    return {**_maneuver_masks(maneuver, params, jnp), **_param_masks(params, jnp)}
+    per_case = {k: v if k == "tf" else v.any(axis=-1)
+                for k, v in maneuver_violations(maneuver, params).items()}
+    return {**per_case, **_param_masks(params, jnp)}
 
 
 def physically_valid(maneuver: Maneuver, params: CraneParams = CraneParams()) -> Bool[Array, ""]:
