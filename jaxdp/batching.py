@@ -17,9 +17,22 @@ execution (`jaxdp.simulator.execute`) and sweeps (`jaxdp.fleet.run_sweep`). It
   resumes and loses nothing: the chunks found are verified and kept, the missing or invalid
   ones computed.
 
-Multi-host runs: call `jax.distributed.initialize()` on every host first, then pass
-``devices=jax.devices()`` (all hosts' devices): each chunk is then one global array over all
-of them; every host runs the same program on the same cases.
+Multi-host runs, one process a host (tested with two CPU processes on one machine,
+tests/test_multihost.py and its worker tests/multihost_worker.py): every process calls, before
+any JAX computation, ``jax.distributed.initialize(coordinator_address="host0:12345",
+num_processes=P, process_id=i)`` (process 0's host and a free port; without arguments on a
+cluster whose environment JAX reads), CPU processes with
+``JAX_CPU_COLLECTIVES_IMPLEMENTATION=gloo`` in their environment (the cross-process
+collectives; the default of JAX 0.10 and 0.11). Then every process makes the same call on the
+same cases (the same seed) with ``devices=jax.devices()``, all processes' devices:
+``plan_batch(scenarios, config, devices=jax.devices())``, or `jaxdp.fleet.run_sweep` into a
+folder of each process's own. Each chunk is then one global array over all the devices: a
+process places only its own devices' cases (`shard`), and the chunk's results are gathered from
+every process (`to_host`), so every process returns the whole batch. `map_chunks` first checks
+that the processes hold the same cases (a checksum of the batch, compared across them) and
+refuses otherwise; with a `ChunkStore` (one a process) it reads only the chunks every process's
+store holds and computes the others on all of them (a chunk one process read and another
+computed would leave the other waiting).
 """
 
 from __future__ import annotations
@@ -49,6 +62,7 @@ __all__ = [
     "take",
     "shard",
     "replicate",
+    "to_host",
     "progress_bar",
     "map_chunks",
     "free_memory_bytes",
@@ -105,14 +119,65 @@ def take(tree, index):
 
 
 def shard(tree, mesh: jax.sharding.Mesh):
-    """A batch pytree on `mesh`, split along its leading (case) axis."""
+    """A batch pytree on `mesh`, split along its leading (case) axis. On a mesh over several
+    processes' devices (multi-host) each process holds the whole batch and places only its
+    own devices' cases (`jax.make_array_from_callback`): the result is one global array."""
     spec = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-    return jax.device_put(tree, spec)
+    if spec.is_fully_addressable:
+        return jax.device_put(tree, spec)
+    return jax.tree.map(lambda v: jax.make_array_from_callback(
+        np.shape(v), spec, lambda index: np.asarray(v)[index]), tree)
 
 
 def replicate(tree, mesh: jax.sharding.Mesh):
     """A pytree copied to every device of `mesh`."""
     return jax.device_put(tree, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec()))
+
+
+def to_host(tree):
+    """A pytree's arrays as NumPy arrays on this host; an array over several processes'
+    devices (multi-host) is gathered from all of them first
+    (`jax.experimental.multihost_utils.process_allgather`), so every process gets the whole."""
+
+    def one(v):
+        if isinstance(v, jax.Array) and not v.is_fully_addressable:
+            from jax.experimental import multihost_utils
+
+            return np.asarray(multihost_utils.process_allgather(v, tiled=True))
+        return np.asarray(v)
+
+    return jax.tree.map(one, tree)
+
+
+def _check_same_cases(cases) -> None:
+    """Refuse a multi-host batch whose cases differ between the processes (each process
+    would place its own on its devices: a silent mix)."""
+    h = hashlib.sha256()
+    for v in jax.tree.leaves(cases):
+        a = np.ascontiguousarray(v)
+        h.update(repr((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    from jax.experimental import multihost_utils
+
+    digest = np.frombuffer(h.digest(), np.uint8)
+    every = np.asarray(multihost_utils.process_allgather(digest))
+    if not (every == digest).all():
+        differ = [i for i in range(every.shape[0]) if not (every[i] == every[0]).all()]
+        raise validation.SettingError(
+            "cases", f"the processes hold different cases (process {differ[0]}'s differ from "
+            "process 0's): every process of a multi-host run must pass the same cases (the "
+            "same scenarios, the same seed)")
+
+
+def _kept_by_all(kept: dict, count: int) -> dict:
+    """The chunks of `kept` that every process's store holds (multi-host): a chunk one
+    process would read and another compute would leave the other waiting for it."""
+    from jax.experimental import multihost_utils
+
+    mask = np.zeros(count, bool)
+    mask[list(kept)] = True
+    common = np.asarray(multihost_utils.process_allgather(mask)).all(axis=0)
+    return {c: v for c, v in kept.items() if common[c]}
 
 
 def free_memory_bytes(device) -> int:
@@ -383,7 +448,9 @@ def map_chunks(
         of the chunk's size (jitted device code, or host code such as C MuJoCo).
       cases: pytree whose leaves have a leading axis of B cases.
       chunk_size: cases a chunk (see `chunking`).
-      devices: the devices each chunk is spread over (default all local devices).
+      devices: the devices each chunk is spread over (default all local devices; multi-host:
+        ``jax.devices()``, every process calling with the same cases, see the module
+        docstring).
       progress: a progress bar over the chunks computed.
       desc: the progress bar's label.
       finish: host-side work on each chunk's real cases (the padding dropped), before it is
@@ -403,7 +470,12 @@ def map_chunks(
     if not leaves:
         raise validation.SettingError("cases", "cases must hold at least one array")
     plan = chunking(int(np.shape(leaves[0])[0]), chunk_size, mesh.devices.size)
+    multi_process = len({d.process_index for d in mesh.devices.flat}) > 1
+    if multi_process:
+        _check_same_cases(cases)
     kept = store.scan(plan) if store is not None else {}
+    if multi_process and store is not None:
+        kept = _kept_by_all(kept, plan.count)
     parts = []
     bar = progress_bar(plan.count - len(kept), progress, f"{desc} ({plan.size} cases a chunk)")
     for c in range(plan.count):
@@ -412,7 +484,7 @@ def map_chunks(
             continue
         lo, hi = plan.bounds(c)
         chunk = shard(jax.tree.map(np.asarray, take(cases, plan.index(c))), mesh)
-        out = jax.tree.map(lambda v: np.asarray(v)[: hi - lo], fn(chunk))
+        out = jax.tree.map(lambda v: v[: hi - lo], to_host(fn(chunk)))
         if finish is not None:
             out = finish(lo, hi, out)
         if store is not None:
