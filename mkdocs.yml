@@ -99,6 +99,7 @@ nav:
   - Sweeps: sweeps.md
   - Minimum-time search: tf-search.md
   - Robustness: robustness.md
+  - The work site: cycle.md
   - Verdicts and exit codes: verdicts.md
   - Performance: performance.md
   - Results: results.md
@@ -116,6 +117,7 @@ nav:
       - jaxdp.simulator: api/simulator.md
       - jaxdp.fleet: api/fleet.md
       - jaxdp.search: api/search.md
+      - jaxdp.cycle: api/cycle.md
       - jaxdp.cli: api/cli.md
       - jaxdp.batching: api/batching.md
       - jaxdp.validation: api/validation.md

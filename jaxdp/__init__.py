@@ -5,13 +5,18 @@ End-Effector Sway Damping of Forestry Machine". The pipeline, one subpackage a s
 `jaxdp.model` (the crane, eqs. 1-11) -> `jaxdp.planning` (the DP planners, Section III) ->
 `jaxdp.metrics` and `jaxdp.limits` (plans judged on the nonlinear model) ->
 `jaxdp.simulator` (MuJoCo/MJX, Section IV) -> `jaxdp.fleet` (many maneuvers) ->
-`jaxdp.search` (the minimum maneuver time) -> `jaxdp.cli`.
+`jaxdp.search` (the minimum maneuver time) -> `jaxdp.cli`; `jaxdp.cycle` holds the work
+cycle's site (obstacles and signed distances).
 
 The library never changes JAX's configuration: enable float64 in your entry point with
 ``jax.config.update("jax_enable_x64", True)`` if you want it.
 """
 
 from ._version import __version__ as __version__
+from .cycle.site import Site as Site
+from .cycle.site import clearance as clearance
+from .cycle.site import default_site as default_site
+from .cycle.site import load_site as load_site
 from .fleet.batch import BatchResult as BatchResult
 from .fleet.batch import plan_batch as plan_batch
 from .fleet.scenarios import Scenarios as Scenarios

@@ -104,3 +104,24 @@ def test_mjx_runs_the_same_loop_as_c_mujoco(setup):
     np.testing.assert_allclose(run.x, ref.x[:, steps], atol=1e-10)
     np.testing.assert_allclose(run.residual_sway, ref.residual_sway, rtol=1e-8)
     assert run.residual_sway[1].max() > 10 * run.residual_sway[0].max()  # a payload it feels
+
+
+def test_the_command_predicts_the_sway_through_the_inputs_sent():
+    """`predicted_state` carries the delayed sample through the controller's model: all the
+    steps valid, the RK4 steps of the inputs sent (an independent loop); none valid, the
+    sample itself; the first steps invalid, only the last ones taken."""
+    from jaxdp.integrate import rk4_step
+    from jaxdp.simulator.controlled import predicted_state
+
+    x = initial_state(jaxdp.maneuver("C"))
+    sent = jnp.asarray(np.random.default_rng(1).normal(scale=0.2, size=(6, 4)))
+    dt = 1e-3
+    z = x
+    for u in sent:
+        z = rk4_step(z, u, dt, P)
+    np.testing.assert_allclose(predicted_state(x, sent, 6, dt, P), z, atol=1e-15)
+    np.testing.assert_allclose(predicted_state(x, sent, 0, dt, P), x, atol=0)
+    z = x
+    for u in sent[2:]:
+        z = rk4_step(z, u, dt, P)
+    np.testing.assert_allclose(predicted_state(x, sent, 4, dt, P), z, atol=1e-15)

@@ -12,7 +12,7 @@ PACKAGE = pathlib.Path(__file__).parent.parent / "jaxdp"
 LAYERS = [
     {"jaxdp.validation", "jaxdp._version"},
     {"jaxdp.model"},
-    {"jaxdp.io", "jaxdp.plotting", "jaxdp.batching", "jaxdp.units"},
+    {"jaxdp.io", "jaxdp.plotting", "jaxdp.batching", "jaxdp.units", "jaxdp.cycle.site"},
     {"jaxdp.integrate"},
     {"jaxdp.planning"},
     {"jaxdp.metrics"},
@@ -21,6 +21,7 @@ LAYERS = [
     {"jaxdp.simulator", "jaxdp.experimental"},
     {"jaxdp.fleet"},
     {"jaxdp.search"},
+    {"jaxdp.cycle"},
     {"jaxdp.cli"},
     {"jaxdp.__main__", "jaxdp"},
 ]

@@ -20,7 +20,7 @@ from jaxdp.control import (
     replanning,
     run_controller,
 )
-from jaxdp.control.replan import resample_inputs
+from jaxdp.control.replan import interpolate_inputs, resample_inputs
 from jaxdp.model.maneuvers import initial_state
 from jaxdp.planning.nominal import quintic_inputs
 
@@ -162,6 +162,7 @@ def test_vmap_over_payload_equals_a_loop(planned):
     (ReplanConfig(min_horizon=0.0), "min_horizon"),
     (ReplanConfig(observer_gain=0.0), "observer_gain"),
     (ReplanConfig(observer_gain=1.5), "observer_gain"),
+    (ReplanConfig(interpolation="cubic"), "interpolation"),
     (ReplanConfig(planner=jaxdp.PlannerConfig(steps=1)), "steps"),
     (EstimatorConfig(low=0.0), "low"), (EstimatorConfig(high=200.0), "high"),
     (EstimatorConfig(candidates=1), "candidates"),
@@ -171,3 +172,21 @@ def test_bad_settings_name_the_field(settings, name):
     with pytest.raises(jaxdp.SettingError) as e:
         settings.validate()
     assert e.value.name == name
+
+
+def test_interpolated_inputs_pass_the_midpoints_and_keep_the_velocity_change():
+    """The linear reading of held inputs: equal to them at the steps' midpoints, held outside
+    the first and last midpoints, linear between, and with the same integral over the horizon
+    (the joints' velocity change), on a fine grid independent of the steps."""
+    us = jnp.asarray(np.random.default_rng(0).normal(size=(7, 4)))
+    start, h = 0.3, 0.25
+    mids = start + (jnp.arange(7) + 0.5) * h
+    np.testing.assert_allclose(interpolate_inputs(us, start, h, mids), us, atol=1e-14)
+    np.testing.assert_allclose(interpolate_inputs(us, start, h, jnp.array([start, start + 0.1])),
+                               jnp.stack([us[0], us[0]]), atol=1e-14)
+    halfway = interpolate_inputs(us, start, h, (mids[2:3] + mids[3:4]) / 2)[0]
+    np.testing.assert_allclose(halfway, (us[2] + us[3]) / 2, atol=1e-14)
+    n = 7 * 4000
+    t = start + (jnp.arange(n) + 0.5) * (7 * h / n)  # midpoint rule, exact for linear pieces
+    integral = interpolate_inputs(us, start, h, t).sum(axis=0) * (7 * h / n)
+    np.testing.assert_allclose(integral, us.sum(axis=0) * h, rtol=1e-9, atol=1e-12)

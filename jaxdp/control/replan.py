@@ -16,6 +16,13 @@ planner method, warm-started from the previous tick's solution resampled onto th
 With an exact model and sensor the first tick's solution is the plan itself, and by the
 principle of optimality later ticks keep it (up to the grid's change; tested).
 
+Between ticks the solution's inputs are applied interpolated linearly between its steps'
+midpoints (`interpolate_inputs`; the same velocity change as the held inputs over the horizon):
+held inputs on a grid coarser than the plan's step every (tf - t_i) / M, which servos turn
+into sway the model does not have (in MuJoCo, maneuver B at the design payload with no sensor
+noise and the observer off: 0.55 % of the quintic's residual held, 0.16 % interpolated, the
+plan's own open-loop figure).
+
 The model the replanner solves on carries the payload estimate (`jaxdp.control.estimate`),
 updated from the measured sway before each solve (certainty equivalence), or the plan's payload
 if estimation is off. With less than `min_horizon` left the last solution runs out as it is:
@@ -45,7 +52,11 @@ from ..planning.planner import PlannerConfig, _optimize
 from .estimate import EstimatorConfig, payload_estimator
 from .loop import Controller, LoopGrid, Sensor, held_mean, predict_forward
 
-__all__ = ["ReplanConfig", "Replan", "replan_tick", "resample_inputs", "replanning"]
+__all__ = ["INTERPOLATIONS", "ReplanConfig", "Replan", "replan_tick", "resample_inputs",
+           "interpolate_inputs", "replanning"]
+
+#: How a replanned solution is applied between ticks (`ReplanConfig.interpolation`).
+INTERPOLATIONS = ("linear", "hold")
 
 
 class ReplanConfig(NamedTuple):
@@ -66,19 +77,26 @@ class ReplanConfig(NamedTuple):
         the model's prediction moved by alpha times the sway's innovation at each sample
         (1: the delayed sample itself, predicted forward; smaller filters the sensor noise,
         which a plan from a noisy state otherwise carries into the residual).
+      interpolation: how the solution's inputs are applied between replans: "linear"
+        (default: interpolated linearly between the midpoints of its steps, so the joints'
+        accelerations change smoothly and servos see no step every M-th of the horizon) or
+        "hold" (held over its steps, exactly as solved). Either way the next tick's replan
+        starts from the state they led to.
     """
 
     planner: PlannerConfig = PlannerConfig(steps=100, method="lnt")
     min_horizon: float = 0.25
     estimate: bool = True
     estimator: EstimatorConfig = EstimatorConfig()
-    observer_gain: float = 0.05
+    observer_gain: float = 0.02
+    interpolation: str = "linear"
 
     def validate(self) -> ReplanConfig:
         """Raise `SettingError` naming the field out of its range; return self with the
         planner's defaults filled in."""
         validation.number("min_horizon", self.min_horizon, above=0, unit="s")
         validation.number("observer_gain", self.observer_gain, above=0, at_most=1)
+        validation.choice("interpolation", self.interpolation, INTERPOLATIONS)
         return self._replace(planner=PlannerConfig(*self.planner).validate(),
                              estimator=EstimatorConfig(*self.estimator).validate())
 
@@ -107,6 +125,17 @@ def resample_inputs(us: Float[Array, "M 4"], start, h,
     outside)."""
     k = jnp.clip(jnp.floor((t - start) / h).astype(jnp.int32), 0, us.shape[0] - 1)
     return us[k]
+
+
+def interpolate_inputs(us: Float[Array, "M 4"], start, h,
+                       t: Float[Array, " T"]) -> Float[Array, "T 4"]:
+    """Held inputs `us` (steps of `h` from `start`) made piecewise linear: interpolated
+    between the steps' midpoints, held at the first and last values outside them, read at
+    times t."""
+    s = jnp.clip((t - start) / h - 0.5, 0.0, us.shape[0] - 1)
+    k = jnp.clip(jnp.floor(s).astype(jnp.int32), 0, max(us.shape[0] - 2, 0))
+    w = (s - k)[:, None]
+    return (1.0 - w) * us[k] + w * us[jnp.minimum(k + 1, us.shape[0] - 1)]
 
 
 def replan_tick(
@@ -197,8 +226,12 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
 
         replan = (tf - t) >= config.min_horizon
         current = jax.lax.cond(replan, solve, lambda c: c, current)
-        u = grid.until_tf(i, held_mean(current.us, current.start, current.h,
-                                       grid.step_times(i), dt))
+        if config.interpolation == "linear":  # read at the fine steps' midpoints
+            u = interpolate_inputs(current.us, current.start, current.h,
+                                   grid.step_times(i) + 0.5 * dt)
+        else:
+            u = held_mean(current.us, current.start, current.h, grid.step_times(i), dt)
+        u = grid.until_tf(i, u)
         x_obs = predict_forward(x_hat, u, dt, params)
         past = jnp.concatenate([past[1:], x_obs[None]], axis=0)
         info = {"mass": est.mass if config.estimate else jnp.asarray(plan_params.m, dtype),

@@ -23,8 +23,9 @@ With ``command="servo-aware"`` (the default) each sample is corrected online as
 motion needs, by inverse dynamics on the controller's model of the machine (the plan's
 payload, the controller not being told the load, or the controller's own estimate of it where
 it reports one, as replanning with payload estimation does: its per-tick ``info["mass"]``)
-with the grapple at its last measured sway,
-less the gravity feed-forward, give D(t) at the tick's ends, and the first-order filter
+with the grapple's sway predicted to the tick's end (the delayed sample carried through
+the controller's model under the inputs sent since: `predicted_state`), less the gravity
+feed-forward, give D(t) at the tick's ends, and the first-order filter
 kv r' + kp r = D (D linear over the tick, integrated exactly per physics step) the offset r
 added to the command: q_cmd = q* + r. ``command="plain"`` sends the intended motion as it is.
 
@@ -47,6 +48,7 @@ import numpy as np
 from .. import batching, validation
 from ..control.kinds import ControllerSpec
 from ..control.loop import Sensor, grid_of, loop_grid
+from ..integrate import rk4_step
 from ..metrics import HOLD_TIME
 from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
@@ -206,16 +208,21 @@ def execute_controller(
                            for b, x in enumerate(x0)])
     x_now = x0.copy()
     samples = [x_now + noise[:, 0]] * (L + 1)
+    dt = tick_s / substeps
+    sent = np.zeros((B, (L + 1) * substeps, 4))  # the inputs of the last L + 1 ticks
+    predict = jax.jit(jax.vmap(
+        lambda s, a, n, mass: predicted_state(s, a, n, dt, cases.plan_params._replace(m=mass)),
+        in_axes=(0, 0, None, 0)))
     step_count = 0
     recorded, rec_t, infos = [x_now[:, None]], [np.zeros(1)], []
     peak = np.zeros((B, 2))
     diverged = np.zeros(B, bool)
-    dt = tick_s / substeps
     for i in range(ticks):
         samples = samples[1:] + [x_now + noise[:, i]]
         ctrl, u, info = tick(data, cases.maneuver, ctrl, jnp.asarray(samples[0], dtype), i)
         infos.append(info)
         u = np.asarray(u, float)  # (B, substeps, 4)
+        sent = np.concatenate([sent[:, substeps:], u], axis=1)
         # the command's own state through the tick: exact on the double integrators
         q_next, qd_next = q_c.copy(), qd_c.copy()
         for k in range(substeps):
@@ -224,11 +231,14 @@ def execute_controller(
         qd_next[(i + 1) * tick_s >= tf - 1e-9] = 0.0  # from tf on the command holds its pose
         tau_next = np.stack([gravity_load(mb, q, scratch)[0] for mb, q in zip(models, q_next)])
         offset = offset_next = r
-        if aware:  # D at the tick's end, with the last measured sway; r through the filter
+        if aware:  # D at the tick's end, with the predicted sway; r through the filter
+            mass = np.full(B, float(cases.plan_params.m))
             if "mass" in info:  # the controller's payload estimate
-                for b, m_b in enumerate(np.asarray(info["mass"], float)):
+                mass = np.asarray(info["mass"], float)
+                for b, m_b in enumerate(mass):
                     own[b].body_mass[body] = m_b
-            sway = np.asarray(samples[0])  # what the controller has: the delayed sample
+            sway = np.asarray(predict(jnp.asarray(samples[0], dtype), jnp.asarray(sent, dtype),
+                                      (min(i, L) + 1) * substeps, jnp.asarray(mass, dtype)))
             demand_next = np.stack([
                 needs[b](np.concatenate([q_next[b], qd_next[b], sway[b, 8:]])[_ORDER], u[b, -1])
                 - gravity_load(own[b], q_next[b], scratch)[0] for b in range(B)])
@@ -273,6 +283,17 @@ def execute_controller(
                         *infos)
     return ControlledExecution(np.concatenate(rec_t), np.concatenate(recorded, axis=1),
                                np.stack(commands, axis=1), peak, diverged, info)
+
+
+def predicted_state(sample, applied, valid, dt, params: CraneParams):
+    """The delayed sample carried to the tick's end through the controller's model: the RK4
+    fine steps of `applied` ((L + 1) substeps, 4), the inputs sent since the sample was taken;
+    only the last `valid` of them (those after t = 0: before the first ticks the sample is
+    the initial state) are taken, the others are steps of zero length."""
+    n = applied.shape[0]
+    steps = jnp.where(jnp.arange(n) >= n - valid, dt, 0.0)
+    return jax.lax.scan(lambda z, u_h: (rk4_step(z, u_h[0], u_h[1], params), None), sample,
+                        (applied, steps))[0]
 
 
 def _key_data(keys):
@@ -328,7 +349,7 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
         def tick(carry, inp):
             # Tick -1 is a prelude that only computes the first sample's loads (so that the
             # dynamics are traced once): the controller, the sensor and the physics wait.
-            (d, ctrl, buf, q_c, qd_c, tau, r, demand, peak, bad) = carry
+            (d, ctrl, buf, sent, q_c, qd_c, tau, r, demand, peak, bad) = carry
             i, noise_i, first, last = inp
             prelude = i < 0
             x_now = crane.to_x(d.qpos, d.qvel)
@@ -347,10 +368,14 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
             qd_next = jnp.where(prelude | ((i + 1) * tick_s >= tf - 1e-9), 0.0, qd_next)
             qd_next = jnp.where(prelude, qd_c, qd_next)
             # the gravity feed-forward at the next sample; for the servo-aware command, D at
-            # the tick's end with the delayed sample's sway (then r through the filter)
-            x_int = jnp.where(prelude, x0, state.make_state(q_next, qd_next, state.sway(sample)))
+            # the tick's end with the sway predicted there (then r through the filter)
             estimate = info["mass"].astype(dtype) if "mass" in info else own_mass
             estimate = jnp.where(prelude, own_mass, estimate)
+            sent = jnp.concatenate([sent[substeps:], u], axis=0)
+            valid = (jnp.minimum(jnp.maximum(i, 0), L) + 1) * substeps
+            sway = state.sway(predicted_state(sample, sent, valid, dt,
+                                              plan_params._replace(m=estimate)))
+            x_int = jnp.where(prelude, x0, state.make_state(q_next, qd_next, sway))
             tau_next, forces, own_gravity = crane.command_loads(m, mass, estimate, own_damping,
                                                                 q_next, x_int, u[-1])
             if aware:
@@ -383,18 +408,20 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
             (d, peak, bad), _ = jax.lax.scan(physics, (d, peak, bad),
                                              jnp.arange(per_tick, dtype=jnp.int32))
             x_end = crane.to_x(d.qpos, d.qvel)
-            carry = (d, ctrl, buf, q_next, qd_next, tau_next, r_next, demand_next, peak, bad)
+            carry = (d, ctrl, buf, sent, q_next, qd_next, tau_next, r_next, demand_next, peak,
+                     bad)
             return carry, (x_end, jnp.concatenate([q_next + r_next, qd_next]), info)
 
         carry0 = (d0, controller.init(x0), jnp.broadcast_to(x0 + noise[0], (L + 1, 12)),
-                  q0, qd0, zero4, zero4, zero4, jnp.zeros(2, dtype), jnp.array(False))
+                  jnp.zeros(((L + 1) * substeps, 4), dtype), q0, qd0, zero4, zero4, zero4,
+                  jnp.zeros(2, dtype), jnp.array(False))
         inputs = (jnp.arange(-1, ticks, dtype=jnp.int32),
                   jnp.concatenate([noise[:1], noise]),
                   jnp.asarray(np.concatenate([[0], bounds[:-1]]), jnp.int32),
                   jnp.asarray(np.concatenate([[0], bounds[1:]]), jnp.int32))
         carry, (xs, cmds, info) = jax.lax.scan(tick, carry0, inputs)
         xs, cmds, info = jax.tree_util.tree_map(lambda a: a[1:], (xs, cmds, info))
-        peak, bad = carry[8], carry[9]
+        peak, bad = carry[9], carry[10]
         xs = jnp.concatenate([x0[None], xs])
         cmds = jnp.concatenate([jnp.concatenate([q0, qd0])[None], cmds])
         return xs, cmds, peak, bad | ~jnp.all(jnp.isfinite(xs)), info
