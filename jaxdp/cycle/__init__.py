@@ -4,8 +4,33 @@
 stakes, the headboard, the cab and the log piles, in the crane's base frame F_0), its JSON
 form, and signed distances from it to the crane's swinging bodies (the boom tip and the
 grapple's point masses of eqs. 4-9), differentiable and mappable over states and sites.
+
+`path`: a global path in joint space from a pick pose to a drop pose that keeps the hanging
+grapple's envelope clear of the site by a margin (`plan_path`: RRT-Connect or a lazy A* on a
+joint-space lattice, shortcut smoothing), and its rest-to-rest timing within the crane's
+limits with held accelerations for a planner's nominal (`time_parameterize`).
 """
 
+from .path import DEFAULT_MARGIN as DEFAULT_MARGIN
+from .path import PATH_METHODS as PATH_METHODS
+from .path import Lattice as Lattice
+from .path import NoPathError as NoPathError
+from .path import Path as Path
+from .path import PathConfig as PathConfig
+from .path import PathTrajectory as PathTrajectory
+from .path import build_lattice as build_lattice
+from .path import check_pose as check_pose
+from .path import edge_clearances as edge_clearances
+from .path import find_path as find_path
+from .path import hanging_pose as hanging_pose
+from .path import hanging_state as hanging_state
+from .path import motion_bound as motion_bound
+from .path import path_length as path_length
+from .path import plan_path as plan_path
+from .path import pose_clearance as pose_clearance
+from .path import pose_clearances as pose_clearances
+from .path import shortcut as shortcut
+from .path import time_parameterize as time_parameterize
 from .site import BODY_NAMES as BODY_NAMES
 from .site import BodyRadii as BodyRadii
 from .site import Box as Box
