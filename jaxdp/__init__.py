@@ -13,6 +13,9 @@ The library never changes JAX's configuration: enable float64 in your entry poin
 """
 
 from ._version import __version__ as __version__
+from .cycle.path import PathConfig as PathConfig
+from .cycle.path import plan_path as plan_path
+from .cycle.path import time_parameterize as time_parameterize
 from .cycle.site import Site as Site
 from .cycle.site import clearance as clearance
 from .cycle.site import default_site as default_site
@@ -36,6 +39,10 @@ from .model.maneuvers import MANEUVERS as MANEUVERS
 from .model.maneuvers import Maneuver as Maneuver
 from .model.maneuvers import maneuver as maneuver
 from .model.params import CraneParams as CraneParams
+from .planning.constrained import ALConfig as ALConfig
+from .planning.constrained import ConstrainedPlan as ConstrainedPlan
+from .planning.constrained import Constraints as Constraints
+from .planning.constrained import plan_constrained as plan_constrained
 from .planning.lq.riccati import LQProblem as LQProblem
 from .planning.lq.riccati import LQSolution as LQSolution
 from .planning.lq.riccati import rollout_lq as rollout_lq

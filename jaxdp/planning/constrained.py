@@ -1,0 +1,309 @@
+"""Planning under inequality constraints: the iterated method with an augmented Lagrangian.
+
+The unconstrained planners minimise eq. 27 and check the actuator limits afterwards
+(`jaxdp.limits`). Here the same problem is solved subject to stage constraints
+
+    minimise  sum_k (w / 2) |u_k - r_k|^2 + (p / 2) |s * (X_N - X_f)|^2        (eq. 27)
+    s.t.      g(x_k, u_k) <= 0,   k = 0 .. N - 1,
+
+with g, for each step, the joint accelerations within +-`acceleration_limit`, the joint rates
+within +-`velocity_limit` (both of `CraneParams`, each as a fraction of the limit so that every
+constraint is dimensionless), and any extra constraint the caller gives (`Constraints.stage`:
+the clearance of the grapple from a work site's obstacles, say).
+
+Method (AL-iLQR, as in ALTRO): an outer loop over Powell-Hestenes-Rockafellar augmented
+Lagrangians
+
+    L = Gamma + sum_{k,i} (max(0, lambda_ki + mu g_ki)^2 - lambda_ki^2) / (2 mu),
+
+each minimised by `inner` Gauss-Newton passes of the DP of eqs. 19-22 with stage costs (the
+Riccati recursion of `jaxdp.planning.lq.riccati`: the active constraints' Gauss-Newton terms
+give Q_k, R_k, S_k, y_k, z_k) and a line search over closed-loop forward passes on the true L;
+then lambda <- max(0, lambda + mu g) and mu <- `growth` mu. Every loop is a `lax.scan` of fixed
+length, so the planner vmaps over maneuvers and differentiates in tf like the others.
+
+`max_violation` is the largest g over the final plan's steps (<= 0: every constraint met);
+`feasible` is ``max_violation <= tol``. The plan starts from the unconstrained planner's first
+guess (the quintic) or a given warm start; for a robust plan (`jaxdp.planning.models.ensemble`)
+the joints are shared by every copy, so the limits are those of the first copy's state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .. import validation
+from ..model import state
+from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
+from ..model.params import CraneParams
+from ..model.validity import physically_valid, validate_params
+from . import models
+from .lq.riccati import LQProblem, rollout_lq, solve_lq
+from .planner import (
+    _LINE_SEARCH,
+    Plan,
+    PlannerConfig,
+    _effort_weight,
+    _is_concrete,
+    _nominal_inputs,
+)
+from .robust import ParameterSamples, validate_samples
+
+__all__ = ["Constraints", "ALConfig", "ConstrainedPlan", "constraint_values",
+           "plan_constrained"]
+
+
+class Constraints(NamedTuple):
+    """Which inequality constraints the plan must meet (static, hashable).
+
+    Attributes:
+      acceleration: |u_j| <= fraction * acceleration_limit_j at every step.
+      velocity: |qd_j| <= fraction * velocity_limit_j at every step's start state.
+      fraction: the share of the limits the plan may use, in (0, 1] (headroom for what the
+        servos add).
+      stage: extra constraints, a function (x (12,), u (4,)) -> g (m,), met where g <= 0 (a
+        hashable function: define it once at module level, or wrap it in
+        `jax.tree_util.Partial`); None for none.
+    """
+
+    acceleration: bool = True
+    velocity: bool = True
+    fraction: float = 1.0
+    stage: Callable | None = None
+
+    def validate(self) -> Constraints:
+        """Raise `SettingError` naming the field out of its range; return self."""
+        validation.number("fraction", self.fraction, above=0, at_most=1)
+        if self.stage is not None and not callable(self.stage):
+            raise validation.SettingError("stage", "stage must be a function (x, u) -> g or None")
+        return self
+
+
+class ALConfig(NamedTuple):
+    """Settings of the augmented-Lagrangian loop (static, hashable).
+
+    Attributes:
+      outer: multiplier updates, >= 1.
+      inner: Gauss-Newton passes per update, >= 1.
+      mu: the first penalty weight, > 0.
+      growth: the penalty's factor per update, >= 1.
+      tol: the largest violation g (a fraction of a limit) still counted as met, >= 0.
+    """
+
+    outer: int = 14
+    inner: int = 4
+    mu: float = 1.0
+    growth: float = 4.0
+    tol: float = 1e-3
+
+    def validate(self) -> ALConfig:
+        """Raise `SettingError` naming the field out of its range; return self."""
+        validation.integer("outer", self.outer, 1)
+        validation.integer("inner", self.inner, 1)
+        validation.number("mu", self.mu, above=0)
+        validation.number("growth", self.growth, at_least=1)
+        validation.number("tol", self.tol, at_least=0)
+        return self
+
+
+class ConstrainedPlan(NamedTuple):
+    """A plan under constraints.
+
+    Attributes:
+      plan: the `Plan` (its `cost` the augmented Lagrangian's eq. 27 part after each outer
+        update, `converged` that the last update changed the multipliers' objective by at
+        most the planner's tol and every constraint is met).
+      max_violation: the largest g over every step of the final plan (<= 0 where all hold).
+      feasible: max_violation <= `ALConfig.tol`.
+      multipliers: lambda, (N, m).
+    """
+
+    plan: Plan
+    max_violation: Float[Array, "*batch"]
+    feasible: Array
+    multipliers: Float[Array, "*batch N m"]
+
+
+def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: CraneParams,
+                      constraints: Constraints) -> Float[Array, " m"]:
+    """g(x, u) of one step (met where <= 0): the selected limits as fractions, then the
+    caller's `stage` constraints; x is the crane's state (12,) or a robust model's stack, whose
+    first 12 entries are read."""
+    x = x[:12]
+    parts = []
+    frac = constraints.fraction
+    if constraints.acceleration:
+        a = jnp.asarray(params.acceleration_limit, u.dtype)
+        parts += [u / (frac * a) - 1.0, -u / (frac * a) - 1.0]
+    if constraints.velocity:
+        v = jnp.asarray(params.velocity_limit, x.dtype)
+        qd = x[state.JOINT_RATES]
+        parts += [qd / (frac * v) - 1.0, -qd / (frac * v) - 1.0]
+    if constraints.stage is not None:
+        parts.append(jnp.atleast_1d(constraints.stage(x, u)))
+    if not parts:
+        return jnp.zeros((0,), u.dtype)
+    return jnp.concatenate(parts)
+
+
+def _al_terms(g, lam, mu):
+    """sum_i (max(0, lambda + mu g)^2 - lambda^2) / (2 mu)."""
+    return jnp.sum(jnp.maximum(0.0, lam + mu * g) ** 2 - lam**2) / (2.0 * mu)
+
+
+def optimize_constrained(model: models.PlanningModel, ubar, h, params: CraneParams,
+                         config: PlannerConfig, constraints: Constraints, al: ALConfig,
+                         guess=None):
+    """AL-iLQR on `model` (the module docstring). Returns (us, xs, cost per outer update,
+    multipliers, max violation, converged)."""
+    x_goal, scale = model.goal, model.scale
+    s2 = jnp.ones_like(x_goal) if scale is None else scale**2
+    w = _effort_weight(h, config)
+    p = jnp.asarray(config.penalty, x_goal.dtype)
+    g_of = lambda x, u: constraint_values(x, u, params, constraints)
+    g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us)
+    eq27 = lambda xs, us: (0.5 * w * jnp.sum((us - ubar) ** 2)
+                           + 0.5 * p * jnp.sum(s2 * (xs[-1] - x_goal) ** 2))
+    us0 = ubar if guess is None else guess
+    xs0 = model.simulate(us0)
+    m = g_all(xs0, us0).shape[-1]
+    alphas = jnp.asarray(_LINE_SEARCH, x_goal.dtype)
+    nX = x_goal.shape[0]
+
+    def lagrangian(xs, us, lam, mu):
+        return eq27(xs, us) + jax.vmap(_al_terms, in_axes=(0, 0, None))(
+            g_all(xs, us), lam, mu).sum()
+
+    def gauss_newton(carry, _):
+        xs, us, lam, mu = carry
+        A, B = jax.vmap(model.jacobians)(xs[:-1], us)
+        g = g_all(xs, us)
+        gx, gu = jax.vmap(jax.jacfwd(g_of, argnums=(0, 1)))(xs[:-1], us)  # (N, m, nX), (N, m, 4)
+        force = jnp.maximum(0.0, lam + mu * g)  # the active constraints' multipliers
+        active = (lam + mu * g > 0).astype(g.dtype)
+        Q = mu * jnp.einsum("km,kmi,kmj->kij", active, gx, gx)
+        R = mu * jnp.einsum("km,kmi,kmj->kij", active, gx, gu)
+        S = w * jnp.eye(4, dtype=g.dtype)[None] + mu * jnp.einsum("km,kmi,kmj->kij", active,
+                                                                  gu, gu)
+        y = jnp.einsum("km,kmi->ki", force, gx)
+        z = w * (us - ubar) + jnp.einsum("km,kmi->ki", force, gu)
+        N = us.shape[0]
+        problem = LQProblem(A, B, jnp.zeros((N, nX), g.dtype), Q, R, S, y, z,
+                            jnp.zeros(N, g.dtype), p * jnp.diag(s2), p * s2 * (xs[-1] - x_goal),
+                            jnp.zeros((), g.dtype))
+        sol = solve_lq(problem, config.unroll)
+
+        def forward(alpha):  # closed loop: u = u_hat + alpha k + K (x - x_hat)
+            def body(x, stage):
+                x_hat, u_hat, K, k = stage
+                u = u_hat + alpha * k + K @ (x - x_hat)
+                x_next = model.step(x, u)
+                return x_next, (x_next, u)
+
+            _, (xn, un) = jax.lax.scan(body, model.x0, (xs[:-1], us, sol.K, sol.k),
+                                       unroll=config.unroll)
+            return jnp.concatenate([model.x0[None], xn]), un
+
+        # Line search over open-loop steps u_hat + alpha du (du the LQ's own rollout: robust
+        # far from the optimum, as in the iterated method) and closed-loop ones (iLQR).
+        _, dus = rollout_lq(sol, problem, jnp.zeros(nX, g.dtype), config.unroll)
+        open_us = us[None] + alphas[:, None, None] * dus[None]
+        open_xs = jax.vmap(model.simulate)(open_us)
+        closed_xs, closed_us = jax.vmap(forward)(alphas)
+        trial_xs = jnp.concatenate([open_xs, closed_xs])
+        trial_us = jnp.concatenate([open_us, closed_us])
+        Ls = jax.vmap(lambda a, b: lagrangian(a, b, lam, mu))(trial_xs, trial_us)
+        Ls = jnp.where(jnp.isfinite(Ls), Ls, jnp.inf)
+        best = jnp.argmin(Ls)
+        accept = Ls[best] < lagrangian(xs, us, lam, mu)
+        xs = jnp.where(accept, trial_xs[best], xs)
+        us = jnp.where(accept, trial_us[best], us)
+        return (xs, us, lam, mu), None
+
+    def outer(carry, _):
+        xs, us, lam, mu = carry
+        (xs, us, lam, mu), _ = jax.lax.scan(gauss_newton, (xs, us, lam, mu), None,
+                                            length=al.inner)
+        g = g_all(xs, us)
+        lam = jnp.maximum(0.0, lam + mu * g)
+        return (xs, us, lam, mu * al.growth), (eq27(xs, us), jnp.max(g, initial=-jnp.inf))
+
+    lam0 = jnp.zeros((us0.shape[0], m), x_goal.dtype)
+    init = (xs0, us0, lam0, jnp.asarray(al.mu, x_goal.dtype))
+    (xs, us, lam, _), (cost, violation) = jax.lax.scan(outer, init, None, length=al.outer)
+    worst = jnp.max(g_all(xs, us), initial=-jnp.inf)
+    settled = jnp.abs(cost[-1] - cost[-2]) <= config.tol * jnp.abs(cost[-1]) \
+        if al.outer > 1 else jnp.array(True)
+    return us, xs, cost, lam, worst, settled & (worst <= al.tol)
+
+
+def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConfig,
+                           constraints: Constraints, al: ALConfig,
+                           samples: ParameterSamples | None) -> ConstrainedPlan:
+    h, x0, ubar = _nominal_inputs(m, config)
+    x_goal = goal_state(m).astype(x0.dtype)
+    single = models.single(x0, x_goal, h, params, config.discretization, config.substeps,
+                           config.unroll)
+    if samples is None:
+        model = single
+    else:  # one input sequence for every sample (`jaxdp.planning.models.ensemble`)
+        sample_params = jax.tree.map(lambda v: jnp.asarray(v, x0.dtype), samples.params)
+        model = models.ensemble(x0, x_goal, h, sample_params,
+                                jnp.asarray(samples.weights, x0.dtype), config.discretization,
+                                config.substeps, config.unroll)
+    us, xs, cost, lam, worst, converged = optimize_constrained(model, ubar, h, params, config,
+                                                               constraints, al)
+    xs = single.simulate(us)  # the plan on `params`, as for any plan
+    err = jnp.linalg.norm(xs[-1] - x_goal)
+    finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
+    plan = Plan(us, xs, ubar, single.simulate(ubar), h, cost, jnp.full_like(cost, err),
+                jnp.asarray(al.outer * al.inner), converged, finite,
+                physically_valid(m, params))
+    return ConstrainedPlan(plan, worst, worst <= al.tol, lam)
+
+
+def _full_precision(m, params, config, constraints, al, samples):
+    with jax.default_matmul_precision("highest"):
+        return _plan_constrained_impl(m, params, config, constraints, al, samples)
+
+
+_plan_constrained_jit = jax.jit(_full_precision,
+                                static_argnames=("config", "constraints", "al"))
+
+
+def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
+                     config: PlannerConfig = PlannerConfig(),
+                     constraints: Constraints = Constraints(),
+                     al: ALConfig = ALConfig(),
+                     samples: ParameterSamples | None = None) -> ConstrainedPlan:
+    """Plan one maneuver subject to `constraints` (the module docstring; jitted, vmappable).
+
+    Args:
+      maneuver: start, goal, tf, initial sway.
+      params: the crane (its limits are the constraints' bounds).
+      config: the planner's grid and weights (`steps`, `penalty`, `effort`, `tol`,
+        `discretization`, `substeps`); its `method`, `solver` and `passes` are not used.
+      constraints: which constraints (`Constraints`).
+      al: the augmented-Lagrangian loop (`ALConfig`).
+      samples: for a robust plan, the parameter samples (`jaxdp.parameter_range`): one input
+        sequence for all, every sample's terminal state penalized as in `plan_robust`'s
+        "samples" form; the returned plan's rollout is on `params`.
+
+    Returns:
+      `ConstrainedPlan`.
+    """
+    config = PlannerConfig(*config).validate()
+    constraints = Constraints(*constraints).validate()
+    al = ALConfig(*al).validate()
+    if _is_concrete(params):
+        validate_params(params, scalar=True)
+    if _is_concrete(maneuver):
+        validate_maneuver(maneuver, params)
+    if samples is not None:
+        samples = validate_samples(samples)
+    return _plan_constrained_jit(maneuver, params, config, constraints, al, samples)

@@ -1,0 +1,128 @@
+"""Planning under inequality constraints (`jaxdp.planning.constrained`): inactive constraints
+leave the iterated plan, active limits are met at a cost no lower than the unconstrained
+optimum's, a caller's stage constraint holds, robust samples that coincide give the single
+plan, vmap equals a loop, the plan differentiates in tf, bad settings are named."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdp
+from jaxdp.planning.constrained import ALConfig, Constraints, constraint_values, plan_constrained
+
+P = jaxdp.CraneParams()
+N = 100
+CONFIG = jaxdp.PlannerConfig(steps=N)
+A_MAX = np.asarray(P.acceleration_limit)
+V_MAX = np.asarray(P.velocity_limit)
+
+
+def _effort(plan):
+    return 0.5 * float(plan.h) * float(jnp.sum((plan.us - plan.nominal_us) ** 2))
+
+
+def _rates(xs):
+    return np.abs(np.asarray(xs)[:, 1:8:2])
+
+
+@pytest.fixture(scope="module")
+def tight():
+    """B at 2.8 s (between its bang-bang bound of 2.5 s and the quintic's 2.94 s): the
+    unconstrained plan exceeds the slew's acceleration limit."""
+    m = jaxdp.maneuver("B", tf=2.8)
+    return m, jaxdp.plan(m, P, CONFIG), plan_constrained(m, P, CONFIG)
+
+
+def test_inactive_constraints_leave_the_iterated_plan():
+    m = jaxdp.maneuver("B")  # 3.5 s: well within the limits
+    free = jaxdp.plan(m, P, CONFIG)
+    assert np.all(np.abs(free.us).max(0) < 0.9 * A_MAX)
+    c = plan_constrained(m, P, CONFIG)
+    assert bool(c.feasible) and float(c.max_violation) < 0
+    # the same optimum: the iterated plan stops once a pass gains less than tol = 1e-4 of
+    # its cost; the constrained loop runs all its passes, so it is as good or a little better
+    np.testing.assert_allclose(c.plan.us, free.us, atol=1e-4 * float(np.abs(free.us).max()))
+    assert float(c.plan.cost[-1]) <= float(free.cost[-1]) * (1 + 1e-9)
+    assert np.all(np.asarray(c.multipliers) == 0)
+
+
+def test_active_limits_are_met_at_a_cost_no_lower_than_the_free_optimum(tight):
+    m, free, c = tight
+    assert np.abs(free.us[:, 0]).max() > 1.1 * A_MAX[0]  # the slew's limit binds
+    assert bool(c.feasible) and bool(c.plan.finite)
+    assert np.all(np.abs(c.plan.us).max(0) <= A_MAX * (1 + 1e-3))
+    assert np.all(_rates(c.plan.xs).max(0) <= V_MAX * (1 + 1e-3))
+    # the limits bind: some step uses the slew's whole acceleration, with a multiplier on it
+    assert np.abs(c.plan.us[:, 0]).max() > A_MAX[0] * (1 - 1e-3)
+    assert float(jnp.max(c.multipliers)) > 0
+    # a constrained optimum cannot cost less than the unconstrained one (same terminal error)
+    assert float(c.plan.terminal_error[-1]) < 1e-5
+    assert _effort(c.plan) >= _effort(free) * (1 - 1e-6)
+    # and it still damps the sway on the nonlinear model
+    report = jaxdp.check_plan(c.plan.us, m, P)
+    assert float(np.degrees(np.max(report.residual_sway))) < 1e-3
+
+
+def test_the_constraint_vector_is_the_limits_as_fractions():
+    x = jnp.zeros(12).at[1].set(0.5 * V_MAX[0])
+    u = jnp.asarray(A_MAX * np.array([2.0, 0.0, -0.5, 0.0]))
+    g = constraint_values(x, u, P, Constraints(fraction=0.5))
+    np.testing.assert_allclose(g[:4], [3.0, -1.0, -2.0, -1.0])  # u / (0.5 a) - 1
+    np.testing.assert_allclose(g[4:8], [-5.0, -1.0, 0.0, -1.0])  # -u / (0.5 a) - 1
+    np.testing.assert_allclose(g[8], 0.0)  # th1's rate at half its limit, fraction 0.5
+
+
+def _th1_rate_at_most_0_3(x, u):
+    return jnp.atleast_1d(x[1] - 0.3)
+
+
+def test_a_stage_constraint_of_the_caller_holds():
+    m = jaxdp.maneuver("B")
+    free = jaxdp.plan(m, P, CONFIG)
+    assert _rates(free.xs)[:, 0].max() > 0.35  # a 45 deg slew in 3.5 s: 0.22 rad/s on average
+    c = plan_constrained(m, P, CONFIG, Constraints(stage=_th1_rate_at_most_0_3))
+    assert bool(c.feasible)
+    assert _rates(c.plan.xs)[:-1, 0].max() <= 0.3 * (1 + 1e-3)
+    assert float(c.plan.terminal_error[-1]) < 1e-4
+
+
+def test_coinciding_samples_give_the_single_plan(tight):
+    m, _, c = tight
+    same = jaxdp.parameter_range(P, count=3, m=(495.0, 495.0))
+    r = plan_constrained(m, P, CONFIG, samples=same)
+    np.testing.assert_allclose(r.plan.us, c.plan.us, atol=1e-6 * float(np.abs(c.plan.us).max()))
+
+
+def test_vmap_over_tf_equals_a_loop_and_the_plan_differentiates_in_tf():
+    small = jaxdp.PlannerConfig(steps=25)
+    al = ALConfig(outer=3, inner=2)
+    m = jaxdp.maneuver("B")
+    tfs = jnp.array([2.9, 3.3])
+    batch = jax.vmap(lambda tf: plan_constrained(m._replace(tf=tf), P, small, al=al))(tfs)
+    for i, tf in enumerate(tfs):
+        one = plan_constrained(m._replace(tf=tf), P, small, al=al)
+        np.testing.assert_allclose(batch.plan.us[i], one.plan.us, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(batch.max_violation[i], one.max_violation, rtol=1e-9,
+                                   atol=1e-12)
+
+    def effort(tf):
+        c = plan_constrained(m._replace(tf=tf), P, small, al=al).plan
+        return 0.5 * c.h * jnp.sum((c.us - c.nominal_us) ** 2)
+
+    tf, eps = 3.3, 1e-5
+    fd = (effort(tf + eps) - effort(tf - eps)) / (2 * eps)
+    _, tangent = jax.jvp(effort, (jnp.asarray(tf),), (jnp.asarray(1.0),))  # forward mode
+    np.testing.assert_allclose(tangent, fd, rtol=1e-4)
+
+
+@pytest.mark.parametrize("settings, name", [
+    (Constraints(fraction=0.0), "fraction"), (Constraints(fraction=1.5), "fraction"),
+    (Constraints(stage=3.0), "stage"),
+    (ALConfig(outer=0), "outer"), (ALConfig(inner=0), "inner"), (ALConfig(mu=0.0), "mu"),
+    (ALConfig(growth=0.5), "growth"), (ALConfig(tol=-1.0), "tol"),
+])
+def test_bad_settings_name_the_field(settings, name):
+    with pytest.raises(jaxdp.SettingError) as e:
+        settings.validate()
+    assert e.value.name == name
