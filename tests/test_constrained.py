@@ -118,7 +118,7 @@ def test_vmap_over_tf_equals_a_loop_and_the_plan_differentiates_in_tf():
 
 @pytest.mark.parametrize("settings, name", [
     (Constraints(fraction=0.0), "fraction"), (Constraints(fraction=1.5), "fraction"),
-    (Constraints(stage=3.0), "stage"),
+    (Constraints(stage=3.0), "stage"), (Constraints(clearance=-0.1), "clearance"),
     (ALConfig(outer=0), "outer"), (ALConfig(inner=0), "inner"), (ALConfig(mu=0.0), "mu"),
     (ALConfig(growth=0.5), "growth"), (ALConfig(tol=-1.0), "tol"),
 ])
@@ -126,3 +126,26 @@ def test_bad_settings_name_the_field(settings, name):
     with pytest.raises(jaxdp.SettingError) as e:
         settings.validate()
     assert e.value.name == name
+
+
+def test_the_swinging_payload_keeps_clear_of_the_site():
+    """The paper's maneuver B swings its payload through the +y stakes of the default work
+    site (the unconstrained plan by 12 cm); with the site as a constraint every body keeps
+    5 cm from every obstacle at every step, the sway still damped and the limits met."""
+    from jaxdp.cycle.site import body_distances, default_site
+
+    site = default_site()
+    m = jaxdp.maneuver("B")
+    clear = lambda xs: float(jnp.min(jax.vmap(lambda x: body_distances(x, site, P))(xs)))
+    free = jaxdp.plan(m, P, CONFIG)
+    assert clear(free.xs) < -0.05
+    c = plan_constrained(m, P, CONFIG, Constraints(clearance=0.05), site=site)
+    assert bool(c.feasible)
+    assert clear(c.plan.xs) >= 0.05 - 1e-3
+    report = jaxdp.check_plan(c.plan.us, m, P)
+    assert bool(report.feasible)
+    assert float(np.degrees(np.max(report.residual_sway))) < 1e-3
+    assert float(c.plan.terminal_error[-1]) < 1e-5
+    with pytest.raises(jaxdp.SettingError) as e:
+        plan_constrained(m, P, CONFIG, site=site)  # a site needs a clearance
+    assert e.value.name == "clearance"

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import validation
+from ..cycle.site import BodyRadii, Site, body_distances, validate_site
 from ..model import state
 from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
 from ..model.params import CraneParams
@@ -67,21 +68,29 @@ class Constraints(NamedTuple):
       fraction: the share of the limits the plan may use, in (0, 1] (headroom for what the
         servos add).
       stage: extra constraints, a function (x (12,), u (4,)) -> g (m,), met where g <= 0 (a
-        hashable function: define it once at module level, or wrap it in
-        `jax.tree_util.Partial`); None for none.
+        hashable function: define it once at module level); None for none.
+      clearance: with a work site given to `plan_constrained`, the least distance [m] every
+        crane body (boom tip, grapple, payload: `jaxdp.cycle.site.body_distances`, the
+        grapple and payload where the sway puts them) keeps from every obstacle at every
+        step, >= 0 (None: the site is not a constraint).
+      radii: the bodies' radii (`jaxdp.cycle.site.BodyRadii`).
     """
 
     acceleration: bool = True
     velocity: bool = True
     fraction: float = 1.0
     stage: Callable | None = None
+    clearance: float | None = None
+    radii: BodyRadii = BodyRadii()
 
     def validate(self) -> Constraints:
         """Raise `SettingError` naming the field out of its range; return self."""
         validation.number("fraction", self.fraction, above=0, at_most=1)
         if self.stage is not None and not callable(self.stage):
             raise validation.SettingError("stage", "stage must be a function (x, u) -> g or None")
-        return self
+        if self.clearance is not None:
+            validation.number("clearance", self.clearance, at_least=0, unit="m")
+        return self._replace(radii=BodyRadii(*self.radii))
 
 
 class ALConfig(NamedTuple):
@@ -130,10 +139,11 @@ class ConstrainedPlan(NamedTuple):
 
 
 def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: CraneParams,
-                      constraints: Constraints) -> Float[Array, " m"]:
-    """g(x, u) of one step (met where <= 0): the selected limits as fractions, then the
-    caller's `stage` constraints; x is the crane's state (12,) or a robust model's stack, whose
-    first 12 entries are read."""
+                      constraints: Constraints, site: Site | None = None) -> Float[Array, " m"]:
+    """g(x, u) of one step (met where <= 0): the selected limits as fractions, the caller's
+    `stage` constraints, then, with a `site` and `Constraints.clearance`, clearance - d for
+    every (body, obstacle) pair [m]; x is the crane's state (12,) or a robust model's stack,
+    whose first 12 entries are read."""
     x = x[:12]
     parts = []
     frac = constraints.fraction
@@ -146,6 +156,9 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
         parts += [qd / (frac * v) - 1.0, -qd / (frac * v) - 1.0]
     if constraints.stage is not None:
         parts.append(jnp.atleast_1d(constraints.stage(x, u)))
+    if site is not None and constraints.clearance is not None:
+        d = body_distances(x, site, params, constraints.radii)
+        parts.append((constraints.clearance - d).reshape(-1).astype(u.dtype))
     if not parts:
         return jnp.zeros((0,), u.dtype)
     return jnp.concatenate(parts)
@@ -158,14 +171,14 @@ def _al_terms(g, lam, mu):
 
 def optimize_constrained(model: models.PlanningModel, ubar, h, params: CraneParams,
                          config: PlannerConfig, constraints: Constraints, al: ALConfig,
-                         guess=None):
+                         guess=None, site: Site | None = None):
     """AL-iLQR on `model` (the module docstring). Returns (us, xs, cost per outer update,
     multipliers, max violation, converged)."""
     x_goal, scale = model.goal, model.scale
     s2 = jnp.ones_like(x_goal) if scale is None else scale**2
     w = _effort_weight(h, config)
     p = jnp.asarray(config.penalty, x_goal.dtype)
-    g_of = lambda x, u: constraint_values(x, u, params, constraints)
+    g_of = lambda x, u: constraint_values(x, u, params, constraints, site)
     g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us)
     eq27 = lambda xs, us: (0.5 * w * jnp.sum((us - ubar) ** 2)
                            + 0.5 * p * jnp.sum(s2 * (xs[-1] - x_goal) ** 2))
@@ -244,7 +257,8 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
 
 def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConfig,
                            constraints: Constraints, al: ALConfig,
-                           samples: ParameterSamples | None) -> ConstrainedPlan:
+                           samples: ParameterSamples | None,
+                           site: Site | None) -> ConstrainedPlan:
     h, x0, ubar = _nominal_inputs(m, config)
     x_goal = goal_state(m).astype(x0.dtype)
     single = models.single(x0, x_goal, h, params, config.discretization, config.substeps,
@@ -257,7 +271,7 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
                                 jnp.asarray(samples.weights, x0.dtype), config.discretization,
                                 config.substeps, config.unroll)
     us, xs, cost, lam, worst, converged = optimize_constrained(model, ubar, h, params, config,
-                                                               constraints, al)
+                                                               constraints, al, site=site)
     xs = single.simulate(us)  # the plan on `params`, as for any plan
     err = jnp.linalg.norm(xs[-1] - x_goal)
     finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
@@ -267,9 +281,9 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
     return ConstrainedPlan(plan, worst, worst <= al.tol, lam)
 
 
-def _full_precision(m, params, config, constraints, al, samples):
+def _full_precision(m, params, config, constraints, al, samples, site):
     with jax.default_matmul_precision("highest"):
-        return _plan_constrained_impl(m, params, config, constraints, al, samples)
+        return _plan_constrained_impl(m, params, config, constraints, al, samples, site)
 
 
 _plan_constrained_jit = jax.jit(_full_precision,
@@ -280,7 +294,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
                      config: PlannerConfig = PlannerConfig(),
                      constraints: Constraints = Constraints(),
                      al: ALConfig = ALConfig(),
-                     samples: ParameterSamples | None = None) -> ConstrainedPlan:
+                     samples: ParameterSamples | None = None,
+                     site: Site | None = None) -> ConstrainedPlan:
     """Plan one maneuver subject to `constraints` (the module docstring; jitted, vmappable).
 
     Args:
@@ -293,6 +308,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
       samples: for a robust plan, the parameter samples (`jaxdp.parameter_range`): one input
         sequence for all, every sample's terminal state penalized as in `plan_robust`'s
         "samples" form; the returned plan's rollout is on `params`.
+      site: a work site (`jaxdp.cycle.site.Site`) whose obstacles every body keeps
+        `Constraints.clearance` from (needs that field set).
 
     Returns:
       `ConstrainedPlan`.
@@ -306,4 +323,11 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
         validate_maneuver(maneuver, params)
     if samples is not None:
         samples = validate_samples(samples)
-    return _plan_constrained_jit(maneuver, params, config, constraints, al, samples)
+    if (site is None) != (constraints.clearance is None):
+        raise validation.SettingError(
+            "clearance", "a site constraint needs both a site and Constraints.clearance "
+            f"(got site {'None' if site is None else 'given'}, clearance "
+            f"{constraints.clearance!r})")
+    if site is not None and _is_concrete(site):
+        validate_site(site)
+    return _plan_constrained_jit(maneuver, params, config, constraints, al, samples, site)
