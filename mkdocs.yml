@@ -99,7 +99,7 @@ nav:
   - Sweeps: sweeps.md
   - Minimum-time search: tf-search.md
   - Robustness: robustness.md
-  - The work site: cycle.md
+  - The work cycle: cycle.md
   - Verdicts and exit codes: verdicts.md
   - Performance: performance.md
   - Results: results.md
