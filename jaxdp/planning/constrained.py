@@ -46,7 +46,6 @@ from ..model.validity import physically_valid, validate_params
 from . import models
 from .lq.riccati import LQProblem, rollout_lq, solve_lq
 from .planner import (
-    _LINE_SEARCH,
     Plan,
     PlannerConfig,
     _effort_weight,
@@ -54,6 +53,9 @@ from .planner import (
     _nominal_inputs,
 )
 from .robust import ParameterSamples, validate_samples
+
+#: The line search's step sizes (`optimize_constrained`).
+_LINE_SEARCH_AL = tuple(0.5**i for i in range(14))
 
 __all__ = ["Constraints", "ALConfig", "ConstrainedPlan", "constraint_values",
            "plan_constrained"]
@@ -185,7 +187,10 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
     us0 = ubar if guess is None else guess
     xs0 = model.simulate(us0)
     m = g_all(xs0, us0).shape[-1]
-    alphas = jnp.asarray(_LINE_SEARCH, x_goal.dtype)
+    # Step sizes down to 2^-13: with the penalty grown large the Gauss-Newton step can
+    # overshoot the nonlinear rollout by far more than the unconstrained method's 2^-7 covers
+    # (A's robust plan stalled at 17 % of a limit violated with those).
+    alphas = jnp.asarray(_LINE_SEARCH_AL, x_goal.dtype)
     nX = x_goal.shape[0]
 
     def lagrangian(xs, us, lam, mu):
