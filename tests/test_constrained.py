@@ -149,3 +149,33 @@ def test_the_swinging_payload_keeps_clear_of_the_site():
     with pytest.raises(jaxdp.SettingError) as e:
         plan_constrained(m, P, CONFIG, site=site)  # a site needs a clearance
     assert e.value.name == "clearance"
+
+
+def test_planning_along_a_global_path_damps_its_sway_and_keeps_clear():
+    """A work cycle's move: a collision-free path from B's start to its goal
+    (`jaxdp.cycle.path`, RRT-Connect), timed at the fastest within the limits, swings the
+    payload by tens of degrees; planned with it as reference and first guess, under the site
+    and the limits, the sway is gone at tf and every body keeps 5 cm clear."""
+    from jaxdp.cycle.path import PathConfig, plan_path, time_parameterize
+    from jaxdp.cycle.site import body_distances, default_site
+    from jaxdp.model.maneuvers import initial_state
+
+    site = default_site()
+    b = jaxdp.maneuver("B")
+    path = plan_path(site, b.q0, b.qf, P, PathConfig(seed=0))
+    assert path.found
+    timed = time_parameterize(path, P, steps=N)
+    m = b._replace(tf=jnp.asarray(timed.tf))
+    nominal = jaxdp.simulate(initial_state(m), jnp.asarray(timed.us), timed.tf / N, P)
+    assert float(np.degrees(np.abs(nominal[-1, 8:12:2]).max())) > 5.0
+    c = plan_constrained(m, P, CONFIG, Constraints(clearance=0.05), site=site,
+                         reference=timed.us)
+    assert bool(c.feasible)
+    clear = float(jnp.min(jax.vmap(lambda x: body_distances(x, site, P))(c.plan.xs)))
+    assert clear >= 0.05 - 1e-3
+    report = jaxdp.check_plan(c.plan.us, m, P)
+    assert bool(report.ok)
+    assert float(np.degrees(np.max(report.residual_sway))) < 1e-3
+    with pytest.raises(jaxdp.SettingError) as e:
+        plan_constrained(m, P, CONFIG, reference=timed.us[:-1])
+    assert e.value.name == "reference"

@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
 from ..cycle.site import BodyRadii, Site, body_distances, validate_site
@@ -263,8 +263,10 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
 def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConfig,
                            constraints: Constraints, al: ALConfig,
                            samples: ParameterSamples | None,
-                           site: Site | None) -> ConstrainedPlan:
+                           site: Site | None, reference) -> ConstrainedPlan:
     h, x0, ubar = _nominal_inputs(m, config)
+    if reference is not None:  # a given nominal (a timed global path) in place of the quintic
+        ubar = jnp.asarray(reference, x0.dtype)
     x_goal = goal_state(m).astype(x0.dtype)
     single = models.single(x0, x_goal, h, params, config.discretization, config.substeps,
                            config.unroll)
@@ -286,9 +288,10 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
     return ConstrainedPlan(plan, worst, worst <= al.tol, lam)
 
 
-def _full_precision(m, params, config, constraints, al, samples, site):
+def _full_precision(m, params, config, constraints, al, samples, site, reference):
     with jax.default_matmul_precision("highest"):
-        return _plan_constrained_impl(m, params, config, constraints, al, samples, site)
+        return _plan_constrained_impl(m, params, config, constraints, al, samples, site,
+                                      reference)
 
 
 _plan_constrained_jit = jax.jit(_full_precision,
@@ -300,7 +303,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
                      constraints: Constraints = Constraints(),
                      al: ALConfig = ALConfig(),
                      samples: ParameterSamples | None = None,
-                     site: Site | None = None) -> ConstrainedPlan:
+                     site: Site | None = None,
+                     reference: Float[ArrayLike, "N 4"] | None = None) -> ConstrainedPlan:
     """Plan one maneuver subject to `constraints` (the module docstring; jitted, vmappable).
 
     Args:
@@ -315,6 +319,10 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
         "samples" form; the returned plan's rollout is on `params`.
       site: a work site (`jaxdp.cycle.site.Site`) whose obstacles every body keeps
         `Constraints.clearance` from (needs that field set).
+      reference: held inputs (N, 4) to use in place of the quintic's, as the effort's
+        reference r of eq. 27 and as the first guess: a timed global path
+        (`jaxdp.cycle.path.time_parameterize`'s `us`, from the maneuver's q0 at rest to its qf
+        at rest on the same N-step grid of its tf).
 
     Returns:
       `ConstrainedPlan`.
@@ -335,4 +343,11 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
             f"{constraints.clearance!r})")
     if site is not None and _is_concrete(site):
         validate_site(site)
-    return _plan_constrained_jit(maneuver, params, config, constraints, al, samples, site)
+    if reference is not None:
+        shape = tuple(jnp.shape(reference))
+        if shape != (config.steps, 4):
+            raise validation.SettingError(
+                "reference", f"reference must hold (steps, 4) = ({config.steps}, 4) held "
+                f"inputs, got shape {shape}")
+    return _plan_constrained_jit(maneuver, params, config, constraints, al, samples, site,
+                                 reference)
