@@ -144,9 +144,11 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
                       constraints: Constraints, site: Site | None = None) -> Float[Array, " m"]:
     """g(x, u) of one step (met where <= 0): the selected limits as fractions, the caller's
     `stage` constraints, then, with a `site` and `Constraints.clearance`, clearance - d for
-    every (body, obstacle) pair [m]; x is the crane's state (12,) or a robust model's stack,
-    whose first 12 entries are read."""
-    x = x[:12]
+    every (body, obstacle) pair [m]; x is the crane's state (12,) or a robust model's stack
+    (S copies of 12, the same joints): the limits read the first copy, the clearance every
+    copy (each sample's grapple and payload swing their own way)."""
+    copies = x.reshape(-1, 12)
+    x = copies[0]
     parts = []
     frac = constraints.fraction
     if constraints.acceleration:
@@ -159,7 +161,7 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
     if constraints.stage is not None:
         parts.append(jnp.atleast_1d(constraints.stage(x, u)))
     if site is not None and constraints.clearance is not None:
-        d = body_distances(x, site, params, constraints.radii)
+        d = jax.vmap(lambda c: body_distances(c, site, params, constraints.radii))(copies)
         parts.append((constraints.clearance - d).reshape(-1).astype(u.dtype))
     if not parts:
         return jnp.zeros((0,), u.dtype)
