@@ -664,6 +664,20 @@ def plan_path(
       SettingError: a setting out of range (`PathConfig.validate`), the site malformed, or a
         pose outside the joint ranges or not clear by the margin (the message names the pose,
         the joint, or the body and the obstacle: `check_pose`).
+
+    Examples:
+      Maneuver B's start and goal over the default site, then timed within the limits:
+
+      >>> import jaxdp
+      >>> from jaxdp.cycle.path import plan_path, time_parameterize
+      >>> from jaxdp.cycle.site import default_site
+      >>> b = jaxdp.maneuver("B")
+      >>> path = plan_path(default_site(), b.q0, b.qf)
+      >>> bool(path.found), bool(path.min_clearance >= 0.2), path.via_points.shape[1]
+      (True, True, 4)
+      >>> timed = time_parameterize(path, steps=100)
+      >>> timed.us.shape, bool(timed.acceleration_ratio <= 1 and timed.velocity_ratio <= 1)
+      ((100, 4), True)
     """
     config = config.validate()
     validate_site(site)

@@ -328,6 +328,16 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
 
     Returns:
       `ConstrainedPlan`.
+
+    Examples:
+      Maneuver B at 2.8 s, where the unconstrained plan needs more than the slew's
+      acceleration limit:
+
+      >>> import jaxdp
+      >>> m = jaxdp.maneuver("B", tf=2.8)
+      >>> c = jaxdp.plan_constrained(m, config=jaxdp.PlannerConfig(steps=50))
+      >>> bool(c.feasible), bool(c.max_violation <= 1e-3)
+      (True, True)
     """
     config = PlannerConfig(*config).validate()
     constraints = Constraints(*constraints).validate()
