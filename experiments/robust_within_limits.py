@@ -20,18 +20,11 @@ import argparse
 import time
 
 import _common as C
+from robust_vs_payload import PAYLOADS, RANGE, TF, _percent  # the same payloads and format
 
 from jaxdp.planning.constrained import plan_constrained
 
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
-
-PAYLOADS = tuple(float(v) for v in np.linspace(250.0, 1500.0, 11))
-RANGE = (250.0, 1500.0)
-TF = 3.5
-
-
-def _percent(v: float) -> str:
-    return f"{100 * v:.2g} %" if v < 0.1 else f"{100 * v:.0f} %"
 
 
 def main():

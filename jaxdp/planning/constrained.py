@@ -48,9 +48,11 @@ from .lq.riccati import LQProblem, rollout_lq, solve_lq
 from .planner import (
     Plan,
     PlannerConfig,
+    _closed_loop_rollout,
     _effort_weight,
     _is_concrete,
     _nominal_inputs,
+    problem_cost,
 )
 from .robust import ParameterSamples, validate_samples
 
@@ -184,8 +186,7 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
     p = jnp.asarray(config.penalty, x_goal.dtype)
     g_of = lambda x, u: constraint_values(x, u, params, constraints, site)
     g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us)
-    eq27 = lambda xs, us: (0.5 * w * jnp.sum((us - ubar) ** 2)
-                           + 0.5 * p * jnp.sum(s2 * (xs[-1] - x_goal) ** 2))
+    eq27 = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config, scale)
     us0 = ubar if guess is None else guess
     xs0 = model.simulate(us0)
     m = g_all(xs0, us0).shape[-1]
@@ -218,17 +219,10 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
                             jnp.zeros((), g.dtype))
         sol = solve_lq(problem, config.unroll)
 
-        def forward(alpha):  # closed loop: u = u_hat + alpha k + K (x - x_hat)
-            def body(x, stage):
-                x_hat, u_hat, K, k = stage
-                u = u_hat + alpha * k + K @ (x - x_hat)
-                x_next = model.step(x, u)
-                return x_next, (x_next, u)
-
-            _, (xn, un) = jax.lax.scan(body, model.x0, (xs[:-1], us, sol.K, sol.k),
-                                       unroll=config.unroll)
-            return jnp.concatenate([model.x0[None], xn]), un
-
+        # closed loop: u = u_hat + alpha k + K (x - x_hat), the gains on the unscaled state
+        unscaled = model._replace(scale=None)
+        forward = lambda alpha: _closed_loop_rollout(unscaled, xs, us, sol.K, sol.k, alpha,
+                                                     config.unroll)
         # Line search over open-loop steps u_hat + alpha du (du the LQ's own rollout: robust
         # far from the optimum, as in the iterated method) and closed-loop ones (iLQR).
         _, dus = rollout_lq(sol, problem, jnp.zeros(nX, g.dtype), config.unroll)
