@@ -152,14 +152,10 @@ def to_host(tree):
 def _check_same_cases(cases) -> None:
     """Refuse a multi-host batch whose cases differ between the processes (each process
     would place its own on its devices: a silent mix)."""
-    h = hashlib.sha256()
-    for v in jax.tree.leaves(cases):
-        a = np.ascontiguousarray(v)
-        h.update(repr((a.dtype.str, a.shape)).encode())
-        h.update(a.tobytes())
     from jax.experimental import multihost_utils
 
-    digest = np.frombuffer(h.digest(), np.uint8)
+    leaves = {f"{i:06d}": v for i, v in enumerate(jax.tree.leaves(cases))}
+    digest = np.frombuffer(bytes.fromhex(array_checksum(leaves)), np.uint8)
     every = np.asarray(multihost_utils.process_allgather(digest))
     if not (every == digest).all():
         differ = [i for i in range(every.shape[0]) if not (every[i] == every[0]).all()]

@@ -372,9 +372,12 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
             estimate = info["mass"].astype(dtype) if "mass" in info else own_mass
             estimate = jnp.where(prelude, own_mass, estimate)
             sent = jnp.concatenate([sent[substeps:], u], axis=0)
-            valid = (jnp.minimum(jnp.maximum(i, 0), L) + 1) * substeps
-            sway = state.sway(predicted_state(sample, sent, valid, dt,
-                                              plan_params._replace(m=estimate)))
+            if aware:  # only the servo-aware command's joint forces read the sway
+                valid = (jnp.minimum(jnp.maximum(i, 0), L) + 1) * substeps
+                sway = state.sway(predicted_state(sample, sent, valid, dt,
+                                                  plan_params._replace(m=estimate)))
+            else:
+                sway = state.sway(sample)
             x_int = jnp.where(prelude, x0, state.make_state(q_next, qd_next, sway))
             tau_next, forces, own_gravity = crane.command_loads(m, mass, estimate, own_damping,
                                                                 q_next, x_int, u[-1])
