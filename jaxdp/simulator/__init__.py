@@ -14,6 +14,8 @@ C MuJoCo (`mujoco.rollout`, the CPU) or MJX (vmapped, a GPU).
 `mjx_crane`: the servo model's state conversions, case parameters, gravity load and inverse
 dynamics in MJX, shared by the MJX executions.
 `evaluate`: a maneuver's plans executed and their residual sway measured (`jaxdp evaluate`).
+`site_geometry`: the work site (`jaxdp.cycle.site`) as collision geoms of the servo model
+and the crane's bodies as spheres; an execution's contacts and clearance (`simulate_on_site`).
 `controlled`: controllers (`jaxdp.control`: open loop, feedback, replanning) run at 60 Hz on
 the sway sensed in C MuJoCo or MJX, through the servos (`jaxdp evaluate --controller`).
 
@@ -52,3 +54,9 @@ from .servo import ServoRollout as ServoRollout
 from .servo import servo_gains as servo_gains
 from .servo import servo_model as servo_model
 from .servo import simulate_servo as simulate_servo
+from .site_geometry import SiteExecution as SiteExecution
+from .site_geometry import SiteReport as SiteReport
+from .site_geometry import simulate_on_site as simulate_on_site
+from .site_geometry import site_distances as site_distances
+from .site_geometry import site_model as site_model
+from .site_geometry import site_report as site_report
