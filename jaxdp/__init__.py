@@ -6,13 +6,15 @@ End-Effector Sway Damping of Forestry Machine". The pipeline, one subpackage a s
 `jaxdp.metrics` and `jaxdp.limits` (plans judged on the nonlinear model) ->
 `jaxdp.simulator` (MuJoCo/MJX, Section IV) -> `jaxdp.fleet` (many maneuvers) ->
 `jaxdp.search` (the minimum maneuver time) -> `jaxdp.cli`; `jaxdp.cycle` holds the work
-cycle's site (obstacles and signed distances).
+cycle's site (obstacles and signed distances), its global paths and its moves (`plan_cycle`).
 
 The library never changes JAX's configuration: enable float64 in your entry point with
 ``jax.config.update("jax_enable_x64", True)`` if you want it.
 """
 
 from ._version import __version__ as __version__
+from .cycle.move import CycleMove as CycleMove
+from .cycle.move import plan_cycle as plan_cycle
 from .cycle.path import PathConfig as PathConfig
 from .cycle.path import plan_path as plan_path
 from .cycle.path import time_parameterize as time_parameterize

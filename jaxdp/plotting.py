@@ -27,8 +27,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_sway", "plot_joints", "plot_plan", "plot_ratio_histograms", "save_figure",
-           "JOINT_LABELS", "SWAY_LABELS"]
+__all__ = ["plot_sway", "plot_joints", "plot_plan", "plot_ratio_histograms", "plot_cycle",
+           "save_figure", "JOINT_LABELS", "SWAY_LABELS"]
 
 _DEG = 180.0 / math.pi
 #: (state index, axis label, scale) of the actuated joints, in eq. 23's order.
@@ -251,3 +251,119 @@ def plot_ratio_histograms(results: Mapping, method: str = "", simulator: str | N
                title=f"{where}: {int(ok.sum())} ok of {ok.size}, {method}")
         ax.legend()
     return fig
+
+
+def _box_corners(center, half_size, yaw) -> np.ndarray:
+    """The 8 corners (8, 3) of an upright box turned by `yaw` about z_0."""
+    signs = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
+    local = signs * np.asarray(half_size, float)
+    c, s = math.cos(float(yaw)), math.sin(float(yaw))
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return local @ turn.T + np.asarray(center, float)
+
+
+# The six faces of `_box_corners`' boxes, by corner index.
+_BOX_FACES = ((0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5))
+
+
+def _site_boxes(site) -> list[tuple[str, np.ndarray]]:
+    """(name, corners (8, 3)) of every box of a `jaxdp.cycle.site.Site`: the bunk floor, the
+    headboard, the cab and the piles (read from the site's fields with NumPy)."""
+    ls = site.load_space
+    floor_z, depth = float(ls.floor_z), float(ls.floor_depth)
+    x_min, x_max, half_width = float(ls.x_min), float(ls.x_max), float(ls.half_width)
+    boxes = [("bunk floor", _box_corners([(x_min + x_max) / 2, 0.0, floor_z - depth / 2],
+                                         [(x_max - x_min) / 2, half_width, depth / 2], 0.0))]
+    for name, box in (("headboard", site.headboard), ("cab", site.cab)):
+        boxes.append((name, _box_corners(box.center, box.half_size, box.yaw)))
+    centers = np.asarray(site.piles.center, float).reshape(-1, 3)
+    sizes = np.asarray(site.piles.half_size, float).reshape(-1, 3)
+    for i, (c, h, y) in enumerate(zip(centers, sizes, np.asarray(site.piles.yaw, float).ravel())):
+        boxes.append((f"pile {i}", _box_corners(c, h, y)))
+    return boxes
+
+
+def plot_cycle(
+    site,
+    bodies_by_label: Mapping,
+    via_points=None,
+    path=None,
+    *,
+    swing_lines: int = 12,
+    view: tuple[float, float] = (28.0, -140.0),
+    title: str | None = None,
+) -> Figure:
+    """A work-cycle move in 3-D (F_0, metres): the site's boxes and stakes, the global path's
+    via-points, and the boom tip and the swinging grapple and payload along the plan.
+
+    Args:
+      site: the work site (`jaxdp.cycle.site.Site`, one site).
+      bodies_by_label: {label: body positions (T, 3, 3)}: at each of T times the boom tip,
+        the grapple's m0 and the payload's m (rows in the order of
+        `jaxdp.cycle.site.BODY_NAMES`; `jaxdp.cycle.site.body_positions` of the plan's
+        states). The first entry's boom tip, grapple and payload are drawn, with the rope from
+        the tip to the payload at `swing_lines` instants; the others' payload only (the same
+        move with another payload, say).
+      via_points: the payload hanging still at the global path's via-points, shape (K, 3), or
+        None.
+      path: write the figure there (PNG, PDF, ... by suffix) if given.
+      swing_lines: how many ropes of the first entry to draw, >= 0.
+      view: the camera's elevation and azimuth [deg] (`Axes3D.view_init`); the default looks
+        from behind the load space's far end, beside the +y_0 side.
+      title: figure title.
+
+    Returns:
+      The `Figure` (one 3-D Axes).
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = Figure(figsize=(9.0, 7.5))
+    ax = fig.add_subplot(projection="3d")
+    points = []
+    for name, corners in _site_boxes(site):
+        faces = [[corners[i] for i in face] for face in _BOX_FACES]
+        color = "#8c564b" if name.startswith("pile") else "#7f7f7f"
+        ax.add_collection3d(Poly3DCollection(faces, facecolor=color, edgecolor="k",
+                                             linewidths=0.4, alpha=0.18))
+        points.append(corners)
+    ls = site.load_space
+    floor_z, top = float(ls.floor_z), float(ls.floor_z) + float(ls.stake_height)
+    for i, x in enumerate(np.asarray(ls.stake_x, float).ravel()):
+        for y in (float(ls.half_width), -float(ls.half_width)):
+            ax.plot([x, x], [y, y], [floor_z, top], color="#444444", lw=3.0,
+                    label="stakes" if i == 0 and y > 0 else None)
+    series = [(str(k), np.asarray(v, float)) for k, v in bodies_by_label.items()]
+    for i, (label, b) in enumerate(series):
+        if b.ndim != 3 or b.shape[1:] != (3, 3):
+            raise ValueError(f"{label!r}: body positions must have shape (T, 3, 3), got {b.shape}")
+        color = _COLORS[i % len(_COLORS)]
+        if i == 0:
+            ax.plot(*b[:, 0].T, color="k", lw=1.4, label="boom tip")
+            ax.plot(*b[:, 1].T, color=color, lw=0.8, alpha=0.6, label="grapple ($m_0$)")
+            for k in np.linspace(0, len(b) - 1, max(int(swing_lines), 0)).round().astype(int):
+                ax.plot(*np.stack([b[k, 0], b[k, 2]]).T, color=color, lw=0.6, alpha=0.5)
+            ax.scatter(*b[0, 2], color="#2ca02c", s=40, depthshade=False, label="pick")
+            ax.scatter(*b[-1, 2], color="#d62728", s=40, depthshade=False, label="drop")
+        ax.plot(*b[:, 2].T, color=color, lw=1.8 if i == 0 else 1.1,
+                label=f"payload ($m$), {label}" if label else "payload ($m$)")
+        points.append(b.reshape(-1, 3))
+    if via_points is not None:
+        v = np.asarray(via_points, float).reshape(-1, 3)
+        ax.plot(*v.T, "o--", color="#9467bd", lw=1.0, ms=4,
+                label="global path (payload hanging still)")
+        points.append(v)
+    ground = float(site.ground_z)
+    allp = np.concatenate(points + [np.array([[0.0, 0.0, ground]])])
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    lo[2] = ground
+    pad = 0.05 * float(np.max(hi - lo))
+    lo, hi = lo - pad, hi + pad
+    lo[2] = ground
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(tuple(hi - lo))
+    ax.set(xlabel="$x_0$ [m]", ylabel="$y_0$ [m]", zlabel="$z_0$ [m]")
+    ax.view_init(elev=float(view[0]), azim=float(view[1]))
+    ax.legend(loc="upper left", fontsize="small")
+    return _finish(fig, path, title)

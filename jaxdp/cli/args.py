@@ -237,6 +237,7 @@ OUTPUTS = {
     "sweep": ("meta.json", "chunks", "results.npz", "summary.json", "histograms.png"),
     "tf-search": ("results.npz", "search_progress.png", "tf_min_vs_distance.png",
                   "summary.json"),
+    "cycle": ("cycle.npz", "cycle.csv", "cycle_3d.png", "summary.json"),
 }
 
 #: The files only one command writes, the first it writes: they tell whose a folder is.
@@ -245,6 +246,7 @@ _MARKS = {
     "evaluate": ("command.csv", "simulation.npz", "simulation.csv"),
     "sweep": ("meta.json", "chunks"),
     "tf-search": ("search_progress.png", "tf_min_vs_distance.png"),
+    "cycle": ("cycle.npz", "cycle.csv", "cycle_3d.png"),
 }
 
 

@@ -2,8 +2,9 @@
 ``python -m jaxdp <command> ...``).
 
 Commands, one module each: ``plan`` (`jaxdp.cli.plan`), ``evaluate`` (`jaxdp.cli.evaluate`),
-``sweep`` (`jaxdp.cli.sweep`) and ``tf-search`` (`jaxdp.cli.tf_search`); their shared options
-are `jaxdp.cli.args`, their output `jaxdp.cli.report`.
+``sweep`` (`jaxdp.cli.sweep`), ``tf-search`` (`jaxdp.cli.tf_search`) and ``cycle``
+(`jaxdp.cli.cycle`); their shared options are `jaxdp.cli.args`, their output
+`jaxdp.cli.report`.
 
 Every command keeps JAX's compiled programs in a persistent cache (`enable_compile_cache`:
 the user's cache folder, ``~/.cache/jaxdp/jax`` on Linux), so a second run with the same
@@ -22,13 +23,13 @@ import os
 
 from ..io import WriteError
 from ..validation import SettingError
-from . import evaluate, plan, sweep, tf_search
+from . import cycle, evaluate, plan, sweep, tf_search
 from .args import flag_for
 from .report import EXIT_FAILED, EXIT_USAGE, error
 
 __all__ = ["build_parser", "main", "enable_compile_cache", "compile_cache_dir"]
 
-COMMANDS = (plan, evaluate, sweep, tf_search)
+COMMANDS = (plan, evaluate, sweep, tf_search, cycle)
 
 
 def build_parser() -> argparse.ArgumentParser:

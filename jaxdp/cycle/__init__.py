@@ -9,8 +9,17 @@ grapple's point masses of eqs. 4-9), differentiable and mappable over states and
 grapple's envelope clear of the site by a margin (`plan_path`: RRT-Connect or a lazy A* on a
 joint-space lattice, shortcut smoothing), and its rest-to-rest timing within the crane's
 limits with held accelerations for a planner's nominal (`time_parameterize`).
+
+`move`: one move of the work cycle from a pick point to a drop point (`plan_cycle`): the
+poses that hang the payload there, the global path, its timing, and the anti-sway plan along
+it under the crane's limits and the site's clearance (`jaxdp.plan_constrained`), judged for
+collisions and residual sway (`CycleMove`).
 """
 
+from .move import RANGE_PAYLOADS as RANGE_PAYLOADS
+from .move import CycleMove as CycleMove
+from .move import Nearest as Nearest
+from .move import plan_cycle as plan_cycle
 from .path import DEFAULT_MARGIN as DEFAULT_MARGIN
 from .path import PATH_METHODS as PATH_METHODS
 from .path import Lattice as Lattice
@@ -23,6 +32,7 @@ from .path import check_pose as check_pose
 from .path import edge_clearances as edge_clearances
 from .path import find_path as find_path
 from .path import hanging_pose as hanging_pose
+from .path import hanging_poses as hanging_poses
 from .path import hanging_state as hanging_state
 from .path import motion_bound as motion_bound
 from .path import path_length as path_length

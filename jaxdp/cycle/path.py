@@ -85,6 +85,7 @@ __all__ = [
     "edge_clearances",
     "check_pose",
     "hanging_pose",
+    "hanging_poses",
     "build_lattice",
     "plan_path",
     "find_path",
@@ -358,18 +359,13 @@ def check_pose(
     return q
 
 
-def hanging_pose(
-    point: Float[ArrayLike, " 3"], params: CraneParams = CraneParams(), site: Site | None = None,
-    radii: BodyRadii = BodyRadii(), telescope: int = 11,
-) -> Float[np.ndarray, " 4"]:
-    """A pose that hangs the payload's centre m (eqs. 7-9, the grapple still) at `point` in
-    F_0: eqs. 1-3 solved in closed form for the boom tip l1 + l2 above it, at `telescope`
-    extensions d4 over its range and both elbows; of those within the joint ranges, the one
-    with the largest clearance of `site` (without a site, the one with the least telescope).
-
-    Raises:
-      SettingError: named ``point``, when no such pose is within the joint ranges.
-    """
+def hanging_poses(
+    point: Float[ArrayLike, " 3"], params: CraneParams = CraneParams(), telescope: int = 11,
+) -> Float[np.ndarray, "n 4"]:
+    """Every pose found that hangs the payload's centre m (eqs. 7-9, the grapple still) at
+    `point` in F_0: eqs. 1-3 solved in closed form for the boom tip l1 + l2 above it, at
+    `telescope` extensions d4 over its range and both elbows, those within the joint ranges,
+    shape (n, 4) (n = 0: out of reach; at most 2 `telescope`)."""
     p = params
     point = np.asarray(point, dtype=float)
     tip = point + np.array([0.0, 0.0, p.l1 + p.l2])
@@ -388,10 +384,27 @@ def hanging_pose(
             q = np.array([th1, th2, math.atan2(s, c) - phi, d4])
             if np.all(q >= lo) and np.all(q <= hi):
                 poses.append(q)
-    if not poses:
-        raise SettingError("point", f"point {shown(point)} is out of the crane's reach with the "
-                           "grapple hanging still, within the joint ranges")
-    poses = np.stack(poses)
+    return np.stack(poses) if poses else np.zeros((0, 4))
+
+
+def hanging_pose(
+    point: Float[ArrayLike, " 3"], params: CraneParams = CraneParams(), site: Site | None = None,
+    radii: BodyRadii = BodyRadii(), telescope: int = 11,
+) -> Float[np.ndarray, " 4"]:
+    """A pose that hangs the payload's centre m (eqs. 7-9, the grapple still) at `point` in
+    F_0: of `hanging_poses` (eqs. 1-3 solved in closed form for the boom tip l1 + l2 above it,
+    at `telescope` extensions d4 over its range and both elbows, within the joint ranges), the
+    one with the largest clearance of `site` (without a site, the one with the least
+    telescope).
+
+    Raises:
+      SettingError: named ``point``, when no such pose is within the joint ranges.
+    """
+    poses = hanging_poses(point, params, telescope)
+    if not len(poses):
+        raise SettingError("point", f"point {shown(np.asarray(point, dtype=float))} is out of "
+                           "the crane's reach with the grapple hanging still, within the joint "
+                           "ranges")
     if site is None:
         return poses[0]
     return poses[int(np.argmax(pose_clearances(poses, site, params, radii)))]

@@ -1,0 +1,399 @@
+"""One move of the work cycle: from a pick point to a drop point, clear of the site, sway-free.
+
+A move is the pipeline of `jaxdp.cycle.path` and `jaxdp.planning.constrained` in one call
+(`plan_cycle`):
+
+1. The end poses. The pick and drop are points in F_0 where the payload's centre m (eqs. 7-9,
+   the grapple hanging still) is to be; `jaxdp.cycle.path.hanging_poses` solves eqs. 1-3 for
+   the poses that hang it there (telescope extensions and both elbows). Of those clear of the
+   site by the path's margin (`jaxdp.cycle.path.check_pose`), the move takes the pick pose and
+   the drop pose nearest each other in time at the velocity limits, max_j |dq_j| / v_j (the
+   path's metric): the crane does not fold over to the other elbow between them when it need
+   not. Poses off the ends of the joint ranges come first (the telescope fully in is such an
+   end): the plan moves the joints about the path to damp the sway, and the joint ranges are
+   not among its constraints.
+2. The global path. `jaxdp.cycle.path.find_path`: a joint-space polyline whose every edge
+   keeps the hanging grapple's envelope clear of the site by `PathConfig.margin`.
+3. Its timing. `jaxdp.cycle.path.time_parameterize`: rest-to-rest on the N-step grid, the
+   shortest within the velocity and acceleration limits (or a given tf); its held inputs are
+   the planner's nominal r_k.
+4. The plan. `jaxdp.plan_constrained` minimises eq. 27 about that nominal (``reference=``,
+   also the first guess) subject to the joint acceleration and rate limits and, at every step
+   k, clearance - d_bo(x_k) <= 0 for every body b (boom tip, grapple at m0, payload at m) and
+   obstacle o of the site (`jaxdp.cycle.site.body_distances` of the state of eq. 23: the
+   grapple and payload where the plan's own sway puts them). With a payload range, one input
+   sequence for Gauss-Lobatto samples of the payload mass m (`jaxdp.parameter_range`), each
+   sample's swinging bodies kept clear.
+5. The judgement, on the plan's held inputs: the least distance between any body and any
+   obstacle at each step of the plan's rollout on the nonlinear model (eqs. 10-11, the
+   planner's RK4 steps) for each payload judged, and the residual sway after tf by the
+   library's check (`jaxdp.metrics.resimulate` with RK4 steps of at most 1 ms, the crane held
+   still for 6 s), with the actuator limits and the goal (`jaxdp.limits.limit_report`).
+
+The move is collision-free when that least distance is > 0 at every step of the plan (the
+clearance is checked at the plan's steps, tf / N apart, not between them), and ok when it is
+collision-free, the constrained plan is feasible, and the plan is finite, within the actuator
+limits and reaches the goal with at most `SafetyBounds.residual_sway_deg` of residual sway at
+every payload judged: the verdict of `jaxdp plan`, with the site.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike, Float
+
+from .. import validation
+from ..limits import CONSTRAINT_NAMES, SafetyBounds, limit_report
+from ..metrics import Check, resimulate
+from ..model.maneuvers import Maneuver, initial_state
+from ..model.params import CraneParams
+from ..model.validity import validate_params
+from ..planning.constrained import ALConfig, ConstrainedPlan, Constraints, plan_constrained
+from ..planning.planner import PlannerConfig
+from ..planning.robust import ParameterSamples, parameter_range
+from .path import (
+    Path,
+    PathConfig,
+    PathTrajectory,
+    check_pose,
+    find_path,
+    hanging_poses,
+    pose_clearances,
+    time_parameterize,
+)
+from .site import BODY_NAMES, Site, body_distances, obstacle_names, validate_site
+
+__all__ = ["RANGE_PAYLOADS", "Nearest", "CycleMove", "plan_cycle"]
+
+#: Payloads evenly across a payload range at which a move is judged (besides its samples).
+RANGE_PAYLOADS = 5
+
+#: The most payload samples a robust move plans for (each one a copy of the crane).
+MAX_PAYLOAD_SAMPLES = 16
+
+
+class Nearest(NamedTuple):
+    """Where a move comes nearest the site.
+
+    Attributes:
+      body: the crane body (`jaxdp.cycle.site.BODY_NAMES`).
+      obstacle: the obstacle (`jaxdp.cycle.site.obstacle_names`).
+      step: the plan's grid index k (t_k = k tf / N).
+      t: the time t_k [s].
+      payload_kg: the payload mass of the rollout it happens in [kg].
+    """
+
+    body: str
+    obstacle: str
+    step: int
+    t: float
+    payload_kg: float
+
+
+class CycleMove(NamedTuple):
+    """One move of the work cycle (`plan_cycle`; NumPy values and Python scalars, except the
+    plan's arrays).
+
+    Attributes:
+      pick, drop: the points in F_0 where the payload's centre hangs at the start and the end
+        [m], shape (3,).
+      q_pick, q_drop: the poses that hang it there (th1, th2, th3 [rad], d4 [m]), shape (4,).
+      path: the global path (`jaxdp.cycle.path.Path`; its `via_points` (K, 4)).
+      timed: the path timed on the plan's grid (`jaxdp.cycle.path.PathTrajectory`): the
+        planner's nominal.
+      maneuver: the move as a `jaxdp.Maneuver` (q_pick to q_drop in tf, from rest).
+      constrained: the plan (`jaxdp.ConstrainedPlan`; `constrained.plan.us` (N, 4) the held
+        joint accelerations, `constrained.plan.xs` (N + 1, 12) its rollout on `params`).
+      samples: the payload samples planned for (`jaxdp.ParameterSamples`), None without a
+        payload range.
+      tf: the move's duration [s] (the timed path's).
+      clearance: the clearance the plan was asked to keep [m].
+      payloads_kg: the payload masses judged, shape (M,): the model's without a range; with
+        one, the samples and `RANGE_PAYLOADS` evenly across the range.
+      states_by_payload: the plan's rollout on the nonlinear model (eqs. 10-11, the planner's
+        RK4 steps) for each payload judged, shape (M, N + 1, 12).
+      clearance_m: the least distance of any body to any obstacle at each step of the plan,
+        for each payload judged [m], shape (M, N + 1) (negative: a body inside an obstacle).
+      min_clearance_m: its minimum [m].
+      nearest: where that minimum is (`Nearest`).
+      collision_free: min_clearance_m > 0: no body touches the site at any step of the plan,
+        at any payload judged (checked at the plan's steps, not between them).
+      residual_sway_deg: the largest residual sway, max |th5|, |th6| over [tf, tf + 6 s]
+        with the crane held still after tf, over the payloads judged [deg].
+      residual_sway_by_payload_deg: [th5, th6] for each payload judged [deg], shape (M, 2).
+      constraints: the normalized constraints of `jaxdp.limits.CONSTRAINT_NAMES` (value / bound
+        - 1, met where <= 0), the largest over the payloads judged, shape (13,).
+      feasible: the constrained plan met every constraint (limits and clearance) within its
+        augmented Lagrangian's tolerance (`ConstrainedPlan.feasible`).
+      finite: the plan and its judgement are finite.
+      ok: finite, collision-free, feasible, and every constraint of `constraints` met.
+      reasons: why not ok, empty when ok.
+      path_seconds: the global path's planning time [s] (`Path.seconds`).
+      plan_seconds: the constrained planning's wall time [s], compilation included on a first
+        call with these shapes and settings.
+      seconds: the whole call's wall time [s].
+    """
+
+    pick: Float[np.ndarray, " 3"]
+    drop: Float[np.ndarray, " 3"]
+    q_pick: Float[np.ndarray, " 4"]
+    q_drop: Float[np.ndarray, " 4"]
+    path: Path
+    timed: PathTrajectory
+    maneuver: Maneuver
+    constrained: ConstrainedPlan
+    samples: ParameterSamples | None
+    tf: float
+    clearance: float
+    payloads_kg: Float[np.ndarray, " M"]
+    states_by_payload: Float[np.ndarray, "M N1 12"]
+    clearance_m: Float[np.ndarray, "M N1"]
+    min_clearance_m: float
+    nearest: Nearest
+    collision_free: bool
+    residual_sway_deg: float
+    residual_sway_by_payload_deg: Float[np.ndarray, "M 2"]
+    constraints: Float[np.ndarray, " 13"]
+    feasible: bool
+    finite: bool
+    ok: bool
+    reasons: tuple
+    path_seconds: float
+    plan_seconds: float
+    seconds: float
+
+
+def _point(name: str, value) -> np.ndarray:
+    """`value` as a float64 point (3,) in F_0, else `SettingError` named `name`."""
+    message = (f"{name} must be 3 finite numbers (x, y, z of the payload's centre in the "
+               f"crane's base frame F_0 [m]), got {validation.shown(value)}")
+    try:
+        p = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise validation.SettingError(name, message) from None
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise validation.SettingError(name, message)
+    return p
+
+
+def _payload_range(value) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    lo, hi = validation.interval("payload_range", value, positive=True, unit="kg")
+    if not lo < hi:
+        raise validation.SettingError(
+            "payload_range", f"payload_range must have low < high [kg], got "
+            f"{validation.shown(value)} (for one payload, give CraneParams(m=...) instead)")
+    return lo, hi
+
+
+def _end_poses(pick, drop, site, params, config) -> tuple[np.ndarray, np.ndarray]:
+    """The pick and drop poses: of the poses that hang the payload at each point
+    (`hanging_poses`) and clear the site by the path's margin with the grapple hanging still,
+    the pair nearest each other in time at the velocity limits, max_j |dq_j| / v_j (the path's
+    metric), of poses off the ends of the joint ranges where there are such (the plan moves
+    the joints about the path to damp the sway, and the joint ranges are not its
+    constraints). A `SettingError` named ``pick`` or ``drop`` when a point is out of reach or none
+    of its poses is clear (naming the body and the obstacle of its clearest pose)."""
+    clear = []
+    for name, point in (("pick", pick), ("drop", drop)):
+        poses = hanging_poses(point, params)
+        if not len(poses):
+            raise validation.SettingError(
+                name, f"{name} {validation.shown(point)} is out of the crane's reach with the "
+                "grapple hanging still, within the joint ranges")
+        c = pose_clearances(poses, site, params, config.radii)
+        if not np.any(c >= config.margin):
+            best = poses[int(np.argmax(c))]
+            check_pose(name, best, site, params, config.radii, config.margin)  # names the body
+            raise validation.SettingError(name, f"{name} has no pose clear of the site by the "
+                                          f"margin {config.margin:g} m")
+        clear.append(poses[c >= config.margin])
+    v = np.asarray(params.velocity_limit, float)
+    lo, hi = np.asarray(params.joint_lower, float), np.asarray(params.joint_upper, float)
+    inside = [np.all((q > lo) & (q < hi), axis=-1) for q in clear]  # not at a range's end
+    times = np.max(np.abs(clear[0][:, None, :] - clear[1][None, :, :]) / v, axis=-1)
+    times = times + np.where(inside[0][:, None] & inside[1][None, :], 0.0, 1e6)
+    i, j = np.unravel_index(int(np.argmin(times)), times.shape)
+    return clear[0][i], clear[1][j]
+
+
+def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
+    """The plan's rollout on the plan's grid (the planner's RK4 steps) for each payload mass
+    (M, N + 1, 12) and every body's distance to every obstacle at every step of it
+    (M, N + 1, 3, n); its check (`resimulate`: the residual sway (M, 2)), normalized
+    constraints (M, 13) and whether all of it is finite (M,)."""
+    from ..integrate import simulate
+
+    x0 = initial_state(m).astype(us.dtype)
+    h = m.tf / us.shape[0]
+
+    def one(mass):
+        p = params._replace(m=mass)
+        xs = simulate(x0, us, h, p, substeps)
+        d = jax.vmap(lambda x: body_distances(x, site, p, radii))(xs)
+        metrics, trajectory = resimulate(us, m, p, check)
+        report = limit_report(metrics, trajectory, steps, p, bounds)
+        finite = metrics.finite & jnp.all(jnp.isfinite(d)) & report.finite
+        return xs, d, metrics.residual_sway, report.constraints, finite
+
+    return jax.vmap(one)(masses)
+
+
+_judge_jit = jax.jit(_judge, static_argnames=("check", "steps", "bounds", "substeps"))
+
+
+def plan_cycle(
+    site: Site,
+    pick: ArrayLike | Sequence[float],
+    drop: ArrayLike | Sequence[float],
+    params: CraneParams = CraneParams(),
+    *,
+    payload_range: Sequence[float] | None = None,
+    payload_samples: int = 5,
+    clearance: float = 0.05,
+    steps: int = 350,
+    tf: float | None = None,
+    path_config: PathConfig = PathConfig(),
+    al: ALConfig = ALConfig(),
+    bounds: SafetyBounds = SafetyBounds(),
+    progress: Callable[[str], None] | None = None,
+) -> CycleMove:
+    """Plan one move of the work cycle from `pick` to `drop` (the module's text: the path, its
+    timing, the plan of eq. 27 under the limits and the site's clearance, its judgement).
+
+    Every setting is checked before any JAX work. The acceleration and rate limits are planned
+    at the fraction 1 - `al.tol` of themselves (`Constraints.fraction`), so that a plan that
+    meets them within the augmented Lagrangian's tolerance meets the limits themselves, as the
+    check of `jaxdp plan` wants them.
+
+    Args:
+      site: the work site (`jaxdp.cycle.site.Site`, one site).
+      pick, drop: the payload's centre at the start and at the end, (x, y, z) in F_0 [m],
+        shape (3,); each must be within the crane's reach with the grapple hanging still and
+        its pose clear of the site by `path_config.margin`.
+      params: the crane (geometry, limits, the payload m planned for without a range).
+      payload_range: (low, high) payload mass [kg], 0 < low < high: one input sequence for the
+        range, planned on `payload_samples` Gauss-Lobatto samples (the ends included) and
+        judged at those and `RANGE_PAYLOADS` payloads evenly across it; None plans for
+        params.m.
+      payload_samples: samples of a payload range, 2-16.
+      clearance: the distance every body keeps from every obstacle at every step [m], >= 0.
+      steps: the plan's grid N (h = tf / N), >= 2 (and >= 2 per segment of the path).
+      tf: the move's duration [s], > 0; None: the path's shortest timing within the limits.
+      path_config: the global path's planner (`jaxdp.cycle.path.PathConfig`: method, seed,
+        margin, the bodies' radii, which the clearance constraints use too).
+      al: the augmented-Lagrangian loop (`jaxdp.ALConfig`).
+      bounds: the residual sway, sway and goal tolerances of the verdict
+        (`jaxdp.limits.SafetyBounds`).
+      progress: called with a line of text before each stage (None: silent).
+
+    Returns:
+      `CycleMove`.
+
+    Raises:
+      SettingError: a setting out of its range, named by its parameter (``pick``, ``drop``,
+        ``payload_range``, ``clearance``, ``steps``, ``tf``, a field of the site or of a
+        config); a pick or drop out of reach (``pick [20.0, 0.0, 0.0] is out of the crane's
+        reach ...``) or whose pose is not clear of the site (``drop puts the payload (hanging
+        still) 0.55 m inside pile_0``).
+      NoPathError: no path found (`jaxdp.cycle.path.find_path`; its ``path.reason`` says
+        why).
+
+    Examples:
+      Maneuver B's start and goal as the payload's points over the default site:
+
+      >>> import jaxdp
+      >>> from jaxdp.cycle import default_site, plan_cycle
+      >>> move = plan_cycle(default_site(), [4.24, 0.0, 1.72], [4.13, 4.13, -0.2], steps=100)
+      >>> move.collision_free, move.feasible, move.min_clearance_m > 0.049
+      (True, True, True)
+      >>> move.residual_sway_deg < 0.01, move.ok
+      (True, True)
+    """
+    start = time.perf_counter()
+    say = progress or (lambda text: None)
+    pick, drop = _point("pick", pick), _point("drop", drop)
+    payload_range = _payload_range(payload_range)
+    payload_samples = validation.integer("payload_samples", payload_samples, 2)
+    if payload_samples > MAX_PAYLOAD_SAMPLES:
+        raise validation.SettingError(
+            "payload_samples", f"payload_samples must be at most {MAX_PAYLOAD_SAMPLES}, got "
+            f"{payload_samples}")
+    clearance = validation.number("clearance", clearance, at_least=0, unit="m")
+    steps = validation.integer("steps", steps, 2)
+    if tf is not None:
+        tf = validation.number("tf", tf, above=0, unit="s")
+    path_config = PathConfig(*path_config).validate()
+    al = ALConfig(*al).validate()
+    bounds = SafetyBounds(*bounds).validate()
+    validate_params(params, scalar=True)
+    validate_site(site)
+    samples = (None if payload_range is None else
+               parameter_range(params, count=payload_samples, placement="lobatto",
+                               m=payload_range))
+
+    say("placing the pick and drop poses")
+    q_pick, q_drop = _end_poses(pick, drop, site, params, path_config)
+    say(f"planning the global path ({path_config.method}, seed {path_config.seed})")
+    path = find_path(site, q_pick, q_drop, params, path_config)
+    timed = time_parameterize(path, params, tf, steps)
+    say(f"planning the move under the site and the limits (N = {steps}, tf = "
+        f"{timed.tf:.3g} s{'' if samples is None else f', {samples.count} payload samples'}; "
+        "compiling on first use)")
+    dtype = jnp.asarray(0.0).dtype
+    m = Maneuver(jnp.asarray(q_pick, dtype), jnp.asarray(q_drop, dtype),
+                 jnp.asarray(timed.tf, dtype), jnp.zeros(4, dtype))
+    config = PlannerConfig(steps=steps)
+    constraints = Constraints(fraction=1.0 - al.tol, clearance=clearance,
+                              radii=path_config.radii)
+    t0 = time.perf_counter()
+    constrained = jax.block_until_ready(plan_constrained(
+        m, params, config, constraints, al, samples=samples, site=site,
+        reference=jnp.asarray(timed.us, dtype)))
+    plan_seconds = time.perf_counter() - t0
+
+    say("judging the move")
+    if samples is None:
+        masses = np.array([float(params.m)])
+    else:
+        masses = np.unique(np.concatenate([np.asarray(samples.params.m, float),
+                                           np.linspace(*payload_range, RANGE_PAYLOADS)]))
+    check = Check.with_step(1e-3, timed.tf, steps)
+    xs, d, residual, g, finite = (np.asarray(v) for v in _judge_jit(
+        constrained.plan.us, m, params, jnp.asarray(masses, dtype), site, path_config.radii,
+        check=check, steps=steps, bounds=bounds, substeps=config.substeps))
+    by_step = d.min(axis=(2, 3))  # (M, N + 1)
+    where = np.unravel_index(int(np.argmin(d)), d.shape)
+    nearest = Nearest(BODY_NAMES[where[2]], obstacle_names(site)[where[3]], int(where[1]),
+                      float(where[1] * timed.tf / steps), float(masses[where[0]]))
+    min_clearance = float(d.min())
+    finite = bool(np.all(finite)) and bool(constrained.plan.finite) and math.isfinite(
+        min_clearance)
+    collision_free = finite and min_clearance > 0.0
+    feasible = bool(constrained.feasible)
+    worst = g.max(axis=0)
+    reasons = tuple(
+        (["not finite"] if not finite else [])
+        + ([f"a body inside {nearest.obstacle}"] if finite and not collision_free else [])
+        + ([f"constraints violated by {float(constrained.max_violation):.3g}"]
+           if not feasible else [])
+        + [n for n, v in zip(CONSTRAINT_NAMES, worst) if not v <= 0])
+    residual_deg = residual * (180.0 / math.pi)
+    return CycleMove(
+        pick=pick, drop=drop, q_pick=q_pick, q_drop=q_drop, path=path, timed=timed,
+        maneuver=m, constrained=constrained, samples=samples, tf=float(timed.tf),
+        clearance=clearance, payloads_kg=masses, states_by_payload=xs, clearance_m=by_step,
+        min_clearance_m=min_clearance, nearest=nearest, collision_free=collision_free,
+        residual_sway_deg=float(residual_deg.max()), residual_sway_by_payload_deg=residual_deg,
+        constraints=worst, feasible=feasible, finite=finite,
+        ok=finite and collision_free and feasible and not reasons, reasons=reasons,
+        path_seconds=float(path.seconds), plan_seconds=plan_seconds,
+        seconds=time.perf_counter() - start)
