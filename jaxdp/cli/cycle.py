@@ -298,7 +298,7 @@ def write_files(outdir: str, move, site, summary: dict) -> dict:
     if move.samples is None:
         lines = {"": bodies}
     else:
-        lines = {f"{w:g} kg": b for w, b in zip(move.payloads_kg, by_payload)}
+        lines = {f"{w:.0f} kg": b for w, b in zip(move.payloads_kg, by_payload)}
     png = os.path.join(outdir, "cycle_3d.png")
     plotting.plot_cycle(site, lines, via, png, title=title)
     return {"npz": npz, "csv": csv, "png": png, "summary": os.path.join(outdir, "summary.json")}
