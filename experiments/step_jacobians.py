@@ -14,7 +14,11 @@ checked against the baseline:
   the sway rows (4) by `jax.jacfwd` of the split step (`jaxdp.integrate`'s joint stages and sway
   RK4) with respect to (x, u); with either tip;
 * ``split, jacrev``: the same sway rows by reverse mode (4 cotangents instead of 16
-  tangents); with either tip.
+  tangents); with either tip;
+* ``structured`` (`jaxdp.planning.linearize.structured_step_jacobians`, the planner's
+  ``discretization="rk4-structured"``): the joint rows in closed form, the sway rows by the
+  chain rule through the RK4 stages from the two sway accelerations' partial derivatives
+  (reverse mode, two cotangents a stage), closed-form tip.
 
     python experiments/step_jacobians.py --platform cuda --batches 8192 32768
     python experiments/step_jacobians.py --batches 1 64 --dtype float64      # CPU
@@ -46,7 +50,7 @@ def main():
         boom_tip_velocity_acceleration_autodiff,
     )
     from jaxdp.model.maneuvers import initial_state
-    from jaxdp.planning.linearize import step_jacobians
+    from jaxdp.planning.linearize import step_jacobians, structured_step_jacobians
     from jaxdp.planning.nominal import quintic_inputs
 
     dtype = jnp.dtype(args.dtype)
@@ -106,6 +110,8 @@ def main():
                                                                           "fwd", True),
         "split, jacrev, closed-form tip": lambda x, u, h: split_jacobians(x, u, h, params,
                                                                           "rev", True),
+        "structured (jaxdp, rk4-structured)": lambda x, u, h: structured_step_jacobians(
+            x, u, h, params),
     }
 
     @jax.jit

@@ -7,12 +7,13 @@ import pytest
 
 import jaxdp
 from jaxdp.integrate import euler_step, rk4_step
-from jaxdp.planning.linearize import linearize
+from jaxdp.planning.linearize import linearize, step_jacobians, structured_step_jacobians
 
 P = jaxdp.CraneParams()
 
 
-@pytest.mark.parametrize("discretization, step", [("euler", euler_step), ("rk4", rk4_step)])
+@pytest.mark.parametrize("discretization, step", [("euler", euler_step), ("rk4", rk4_step),
+                                                 ("rk4-structured", rk4_step)])
 def test_discrete_jacobians_match_central_differences(discretization, step):
     m = jaxdp.maneuver("C")
     us, xs = jaxdp.plan_quintic(m, P, steps=10)
@@ -41,3 +42,29 @@ def test_euler_is_eq_35():
 def test_unknown_discretization():
     with pytest.raises(ValueError, match="discretization must be one of"):
         linearize(jnp.zeros((2, 12)), jnp.zeros((1, 4)), 0.1, P, "midpoint")
+
+
+@pytest.mark.parametrize("hinge", ["paper", "physical"])
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_structured_jacobians_equal_jacfwd_of_the_rk4_step(hinge, substeps):
+    params = P.with_hinge(hinge)
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    xs = jax.random.normal(keys[0], (16, 12)) * 0.6  # far from the hanging pose, fast sway
+    us = jax.random.normal(keys[1], (16, 4))
+    jac = lambda f: jax.vmap(lambda x, u: f(x, u, 0.02, params, substeps=substeps))(xs, us)
+    A0, B0 = jac(step_jacobians)
+    A1, B1 = jac(structured_step_jacobians)
+    np.testing.assert_allclose(A1, A0, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(B1, B0, rtol=0, atol=1e-13)
+    # ... and a loop gives what vmap does
+    A2, B2 = structured_step_jacobians(xs[5], us[5], 0.02, params, substeps=substeps)
+    np.testing.assert_allclose(A2, A1[5], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(B2, B1[5], rtol=0, atol=1e-15)
+
+
+def test_plans_with_structured_jacobians_equal_the_autodiff_ones():
+    m = jaxdp.maneuver("B")
+    for method in ("lnt", "iterated"):
+        plans = [jaxdp.plan(m, P, jaxdp.PlannerConfig(steps=60, method=method, discretization=d))
+                 for d in ("rk4", "rk4-structured")]
+        np.testing.assert_allclose(plans[1].us, plans[0].us, rtol=0, atol=1e-9)

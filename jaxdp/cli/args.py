@@ -354,7 +354,7 @@ def check_outputs(args, command: str, outdir: str | None) -> str | None:
 #: and the rollouts (XLA's account of the jitted planner, float64 and float32 alike: RK4
 #: 1090-1280 floats a step for lnt, lcsi and iterated, Euler 570-665, --fused 186). Lower
 #: bounds: work refused by `check_memory` cannot fit.
-PLAN_FLOATS_PER_STEP = {"rk4": 1000, "euler": 500}
+PLAN_FLOATS_PER_STEP = {"rk4": 1000, "rk4-structured": 1000, "euler": 500}
 FUSED_FLOATS_PER_STEP = 150
 #: Host memory a case of a sweep or search takes at least [bytes]: its scenario, its results
 #: and their copies when the chunks are joined.

@@ -69,7 +69,10 @@ class PlannerConfig(NamedTuple):
     Attributes:
       steps: number of DP steps N (h = tf / N). At least 2.
       method: "lnt", "lcsi" or "iterated".
-      discretization: "rk4" (Jacobian of the RK4 step) or "euler" (eq. 35).
+      discretization: "rk4" (Jacobian of the RK4 step, by `jax.jacfwd`), "rk4-structured"
+        (the same Jacobians from the model's structure,
+        `jaxdp.planning.linearize.structured_step_jacobians`: a third fewer FLOPs) or "euler"
+        (eq. 35).
       penalty: terminal penalty p of eq. 27 (> 0).
       effort: "integral" (effort weighted by h) or "sum" (eq. 27 as printed).
       passes: LCSI passes (default 4, as in the paper's Fig. 4), or the
