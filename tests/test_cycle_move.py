@@ -57,6 +57,15 @@ def test_the_move_keeps_its_clearance_and_damps_the_sway(move):
     assert by_step[k] == pytest.approx(by_step.min(), abs=1e-12)
     assert move.nearest.body in S.BODY_NAMES and move.nearest.obstacle in S.obstacle_names(SITE)
     assert move.nearest.t == pytest.approx(k * move.tf / N)
+    # between the steps: the clearance on an independent fine rollout (0.5 ms RK4 steps over
+    # [0, tf]) comes no nearer than the check's, and both stay near the steps' minimum
+    fine_us = jnp.repeat(plan.us, 20, axis=0)
+    fine_xs = jaxdp.simulate(plan.xs[0], fine_us, move.tf / N / 20, P)
+    fine = _clearance_by_step(fine_xs)
+    assert move.min_clearance_check_m <= by_step.min() + 1e-6
+    assert fine.min() >= move.min_clearance_check_m - 1e-5
+    assert move.min_clearance_check_m > move.clearance - 2e-3
+    assert move.collision_free == bool(min(by_step.min(), fine.min()) > 0)
     # the residual sway by the library's check, 1 ms RK4 steps, 6 s held still after tf
     check = jaxdp.Check.with_step(1e-3, move.tf, N)
     report = jaxdp.check_plan(plan.us, move.maneuver, P, check=check)

@@ -60,7 +60,9 @@ JSON keys: ok (the verdict: finite, collision-free, the constrained plan
   payload judged, sway <= --max-sway if given, the goal reached), verdict {ok,
   finite, collision_free, feasible, within_limits, residual_sway_ok, sway_ok,
   terminal_error_ok, reasons}, collision_free (every body clear of every
-  obstacle at every step of the plan), min_clearance_m, clearance_m (asked),
+  obstacle at every step of the plan, between its steps at 1 ms and while the
+  grapple swings out after tf), min_clearance_m (at the plan's steps),
+  min_clearance_check_m (over the 1 ms check), clearance_m (asked),
   nearest {body, obstacle, step, t_s, payload_kg}, tf_s, residual_sway_deg
   (the worst over th5, th6 and the payloads judged), residual_sway_by_payload_deg
   ([th5, th6] per payload), payloads_kg, feasible, max_violation, limit_use
@@ -212,6 +214,7 @@ def cycle_summary(move, site_name: str, bounds, path_config) -> dict:
         },
         "collision_free": bool(move.collision_free),
         "min_clearance_m": float(move.min_clearance_m),
+        "min_clearance_check_m": float(move.min_clearance_check_m),
         "clearance_m": float(move.clearance),
         "nearest": {"body": move.nearest.body, "obstacle": move.nearest.obstacle,
                     "step": move.nearest.step, "t_s": move.nearest.t,

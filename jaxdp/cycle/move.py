@@ -30,8 +30,10 @@ A move is the pipeline of `jaxdp.cycle.path` and `jaxdp.planning.constrained` in
    library's check (`jaxdp.metrics.resimulate` with RK4 steps of at most 1 ms, the crane held
    still for 6 s), with the actuator limits and the goal (`jaxdp.limits.limit_report`).
 
-The move is collision-free when that least distance is > 0 at every step of the plan (the
-clearance is checked at the plan's steps, tf / N apart, not between them), and ok when it is
+The move is collision-free when that least distance is > 0 at every step of the plan and at
+every step of the check (between the plan's steps, at most 1 ms apart, and after tf; the
+constraints of step 4 hold at the plan's steps only, so the check is what says whether the
+bodies stay clear between them), and ok when it is
 collision-free, the constrained plan is feasible, and the plan is finite, within the actuator
 limits and reaches the goal with at most `SafetyBounds.residual_sway_deg` of residual sway at
 every payload judged: the verdict of `jaxdp plan`, with the site.
@@ -123,8 +125,14 @@ class CycleMove(NamedTuple):
         for each payload judged [m], shape (M, N + 1) (negative: a body inside an obstacle).
       min_clearance_m: its minimum [m].
       nearest: where that minimum is (`Nearest`).
-      collision_free: min_clearance_m > 0: no body touches the site at any step of the plan,
-        at any payload judged (checked at the plan's steps, not between them).
+      min_clearance_check_m: the least distance of any body to any obstacle between the
+        steps too: over the library's check of the plan (`jaxdp.metrics.resimulate`: [0, tf]
+        in RK4 steps of at most 1 ms, then the 6 s after tf with the crane held still and the
+        grapple swinging), for every payload judged [m].
+      clearance_check_t: when that least distance happens [s].
+      collision_free: min_clearance_m > 0 and min_clearance_check_m > 0: no body touches the
+        site at any step of the plan, nor between its steps at the check's 1 ms resolution,
+        nor while the grapple swings out after tf, at any payload judged.
       residual_sway_deg: the largest residual sway, max |th5|, |th6| over [tf, tf + 6 s]
         with the crane held still after tf, over the payloads judged [deg].
       residual_sway_by_payload_deg: [th5, th6] for each payload judged [deg], shape (M, 2).
@@ -157,6 +165,8 @@ class CycleMove(NamedTuple):
     clearance_m: Float[np.ndarray, "M N1"]
     min_clearance_m: float
     nearest: Nearest
+    min_clearance_check_m: float
+    clearance_check_t: float
     collision_free: bool
     residual_sway_deg: float
     residual_sway_by_payload_deg: Float[np.ndarray, "M 2"]
@@ -229,7 +239,8 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
     """The plan's rollout on the plan's grid (the planner's RK4 steps) for each payload mass
     (M, N + 1, 12) and every body's distance to every obstacle at every step of it
     (M, N + 1, 3, n); its check (`resimulate`: the residual sway (M, 2)), normalized
-    constraints (M, 13) and whether all of it is finite (M,)."""
+    constraints (M, 13), whether all of it is finite (M,), and the least distance of any body
+    to any obstacle over the check's fine trajectory (M,) with its time (M,)."""
     from ..integrate import simulate
 
     x0 = initial_state(m).astype(us.dtype)
@@ -241,8 +252,12 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
         d = jax.vmap(lambda x: body_distances(x, site, p, radii))(xs)
         metrics, trajectory = resimulate(us, m, p, check)
         report = limit_report(metrics, trajectory, steps, p, bounds)
-        finite = metrics.finite & jnp.all(jnp.isfinite(d)) & report.finite
-        return xs, d, metrics.residual_sway, report.constraints, finite
+        # between the steps and after tf: the check's own fine trajectory
+        fine = jax.vmap(lambda x: body_distances(x, site, p, radii).min())(trajectory.x)
+        finite = (metrics.finite & jnp.all(jnp.isfinite(d)) & jnp.all(jnp.isfinite(fine))
+                  & report.finite)
+        return (xs, d, metrics.residual_sway, report.constraints, finite, fine.min(),
+                trajectory.t[jnp.argmin(fine)])
 
     return jax.vmap(one)(masses)
 
@@ -264,6 +279,7 @@ def plan_cycle(
     path_config: PathConfig = PathConfig(),
     al: ALConfig = ALConfig(),
     bounds: SafetyBounds = SafetyBounds(),
+    check: Check | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> CycleMove:
     """Plan one move of the work cycle from `pick` to `drop` (the module's text: the path, its
@@ -293,6 +309,10 @@ def plan_cycle(
       al: the augmented-Lagrangian loop (`jaxdp.ALConfig`).
       bounds: the residual sway, sway and goal tolerances of the verdict
         (`jaxdp.limits.SafetyBounds`).
+      check: the residual-sway check's integration (`jaxdp.Check`, static: a new one
+        compiles the judgement again); None: RK4 steps of at most 1 ms for this move's tf,
+        ``Check.with_step(1e-3, tf, steps)`` (`jaxdp.cycle.plan_cycles` passes one for the
+        longest tf of its batch, so that its moves share one compiled judgement).
       progress: called with a line of text before each stage (None: silent).
 
     Returns:
@@ -321,6 +341,29 @@ def plan_cycle(
     start = time.perf_counter()
     say = progress or (lambda text: None)
     pick, drop = _point("pick", pick), _point("drop", drop)
+    s = _settings(site, params, payload_range, payload_samples, clearance, steps, tf,
+                  path_config, al, bounds, check)
+    route = _route(site, pick, drop, params, s, say)
+    return _plan_route(site, pick, drop, params, s, route, s.check, say, start)
+
+
+class _Settings(NamedTuple):
+    """`plan_cycle`'s settings, checked (`_settings`)."""
+
+    payload_range: tuple[float, float] | None
+    samples: ParameterSamples | None
+    clearance: float
+    steps: int
+    tf: float | None
+    path_config: PathConfig
+    al: ALConfig
+    bounds: SafetyBounds
+    check: Check | None
+
+
+def _settings(site, params, payload_range, payload_samples, clearance, steps, tf, path_config,
+              al, bounds, check) -> _Settings:
+    """Every setting of `plan_cycle` but the points checked (`SettingError` naming it)."""
     payload_range = _payload_range(payload_range)
     payload_samples = validation.integer("payload_samples", payload_samples, 2)
     if payload_samples > MAX_PAYLOAD_SAMPLES:
@@ -331,6 +374,9 @@ def plan_cycle(
     steps = validation.integer("steps", steps, 2)
     if tf is not None:
         tf = validation.number("tf", tf, above=0, unit="s")
+    if check is not None and not isinstance(check, Check):
+        raise validation.SettingError("check", f"check must be a jaxdp.Check or None, got "
+                                      f"{type(check).__name__}")
     path_config = PathConfig(*path_config).validate()
     al = ALConfig(*al).validate()
     bounds = SafetyBounds(*bounds).validate()
@@ -339,12 +385,27 @@ def plan_cycle(
     samples = (None if payload_range is None else
                parameter_range(params, count=payload_samples, placement="lobatto",
                                m=payload_range))
+    return _Settings(payload_range, samples, clearance, steps, tf, path_config, al, bounds,
+                     check)
 
+
+def _route(site, pick, drop, params, s: _Settings, say) -> tuple:
+    """The host's part of a move (NumPy): the end poses, the global path and its timing,
+    (q_pick, q_drop, path, timed); `SettingError` (a point out of reach or not clear) or
+    `NoPathError`."""
     say("placing the pick and drop poses")
-    q_pick, q_drop = _end_poses(pick, drop, site, params, path_config)
-    say(f"planning the global path ({path_config.method}, seed {path_config.seed})")
-    path = find_path(site, q_pick, q_drop, params, path_config)
-    timed = time_parameterize(path, params, tf, steps)
+    q_pick, q_drop = _end_poses(pick, drop, site, params, s.path_config)
+    say(f"planning the global path ({s.path_config.method}, seed {s.path_config.seed})")
+    path = find_path(site, q_pick, q_drop, params, s.path_config)
+    return q_pick, q_drop, path, time_parameterize(path, params, s.tf, s.steps)
+
+
+def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start) -> CycleMove:
+    """The device's part of a move along its `route` (`_route`): the constrained plan and its
+    judgement with `check` (None: 1 ms steps for this tf)."""
+    q_pick, q_drop, path, timed = route
+    samples, steps, al, bounds, path_config = s.samples, s.steps, s.al, s.bounds, s.path_config
+    clearance, payload_range = s.clearance, s.payload_range
     say(f"planning the move under the site and the limits (N = {steps}, tf = "
         f"{timed.tf:.3g} s{'' if samples is None else f', {samples.count} payload samples'}; "
         "compiling on first use)")
@@ -366,8 +427,8 @@ def plan_cycle(
     else:
         masses = np.unique(np.concatenate([np.asarray(samples.params.m, float),
                                            np.linspace(*payload_range, RANGE_PAYLOADS)]))
-    check = Check.with_step(1e-3, timed.tf, steps)
-    xs, d, residual, g, finite = (np.asarray(v) for v in _judge_jit(
+    check = check if check is not None else Check.with_step(1e-3, timed.tf, steps)
+    xs, d, residual, g, finite, fine, fine_t = (np.asarray(v) for v in _judge_jit(
         constrained.plan.us, m, params, jnp.asarray(masses, dtype), site, path_config.radii,
         check=check, steps=steps, bounds=bounds, substeps=config.substeps))
     by_step = d.min(axis=(2, 3))  # (M, N + 1)
@@ -377,7 +438,9 @@ def plan_cycle(
     min_clearance = float(d.min())
     finite = bool(np.all(finite)) and bool(constrained.plan.finite) and math.isfinite(
         min_clearance)
-    collision_free = finite and min_clearance > 0.0
+    min_clearance_check = float(fine.min())
+    finite = finite and math.isfinite(min_clearance_check)
+    collision_free = finite and min_clearance > 0.0 and min_clearance_check > 0.0
     feasible = bool(constrained.feasible)
     worst = g.max(axis=0)
     reasons = tuple(
@@ -391,7 +454,9 @@ def plan_cycle(
         pick=pick, drop=drop, q_pick=q_pick, q_drop=q_drop, path=path, timed=timed,
         maneuver=m, constrained=constrained, samples=samples, tf=float(timed.tf),
         clearance=clearance, payloads_kg=masses, states_by_payload=xs, clearance_m=by_step,
-        min_clearance_m=min_clearance, nearest=nearest, collision_free=collision_free,
+        min_clearance_m=min_clearance, nearest=nearest,
+        min_clearance_check_m=min_clearance_check,
+        clearance_check_t=float(fine_t[int(np.argmin(fine))]), collision_free=collision_free,
         residual_sway_deg=float(residual_deg.max()), residual_sway_by_payload_deg=residual_deg,
         constraints=worst, feasible=feasible, finite=finite,
         ok=finite and collision_free and feasible and not reasons, reasons=reasons,
