@@ -10,6 +10,7 @@ import sys
 
 from . import args as cli_args
 from .report import EXIT_USAGE, emit, error, files_line, notice
+from .sweep_cycles import CYCLE_ONLY, MANEUVER_ONLY, check_flags, run_cycles
 
 #: The exit codes of a sweep interrupted by Ctrl-C (SIGINT) or terminated (SIGTERM, as `kill`,
 #: `timeout` and batch schedulers stop a job): 128 + the signal, as shells report them.
@@ -96,8 +97,15 @@ def add_parser(sub) -> None:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    w.add_argument("--n", type=int, required=True, help="number of maneuvers, >= 1")
-    w.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    which = w.add_mutually_exclusive_group(required=True)
+    which.add_argument("--n", type=int, help="number of random maneuvers, >= 1")
+    which.add_argument("--cycles", type=int, metavar="N",
+                       help="sweep N random work-cycle moves instead (jaxdp.cycle.random_cycles: "
+                       "a pick on a log pile, a drop in the load space; jaxdp.cycle.plan_cycles), "
+                       ">= 1; with --site, --clearance, --payload-range, --steps, --seed and the "
+                       "output flags only")
+    w.add_argument("--seed", type=int, default=0,
+                   help="scenario seed (default 0); with --cycles also the paths' seed")
     w.add_argument("--method", default=defaults.method, choices=METHODS,
                    help="planner method (default %(default)s)")
     w.add_argument("--steps", type=int, default=defaults.steps, help="DP steps N (default 350)")
@@ -158,6 +166,13 @@ def add_parser(sub) -> None:
                    ">= 0 (default 0.1)")
     g.add_argument("--latency", type=int, default=1,
                    help="--controller: the sample's age in 60 Hz ticks, >= 0 (default 1)")
+    c = w.add_argument_group("work cycles (with --cycles)")
+    c.add_argument("--site", metavar="FILE", default=None,
+                   help="the work site as JSON (jaxdp.cycle.save_site's form; default: "
+                   "jaxdp.cycle.default_site())")
+    c.add_argument("--clearance", type=float, default=0.05, metavar="M",
+                   help="distance every body keeps from every obstacle at every step [m], >= 0 "
+                   "(default 0.05)")
     w.add_argument("--tolerance-deg", type=float, default=0.5, metavar="DEG",
                    help="a case is ok when its residual sway (max |th5|, |th6| over the 6 s "
                    "after tf, on the equations) is at most this [deg], > 0 (default 0.5), its "
@@ -169,7 +184,23 @@ def add_parser(sub) -> None:
                    help="also write the summary JSON to FILE ('-' = stdout)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument("--quiet", action="store_true", help="print no summary table")
-    w.set_defaults(func=run)
+    _record_given(w, MANEUVER_ONLY + CYCLE_ONLY)
+    w.set_defaults(func=run, given_flags=())
+
+
+def _record_given(parser, flags) -> None:
+    """Make the actions of `flags` note, when given, their flag in ``args.given_flags`` (so
+    that a flag of the other kind of sweep is refused even when given its default value)."""
+    for action in parser._actions:
+        if not set(action.option_strings) & set(flags):
+            continue
+        base = type(action)
+
+        def call(self, parser, namespace, values, option_string=None, _base=base):
+            _base.__call__(self, parser, namespace, values, option_string)
+            namespace.given_flags = (*namespace.given_flags, option_string)
+
+        action.__class__ = type(f"Given{base.__name__}", (base,), {"__call__": call})
 
 
 def settings_from_args(args):
@@ -200,6 +231,9 @@ def settings_from_args(args):
 def run(args) -> int:
     from ..fleet.sweep import SweepMismatch, run_sweep
 
+    if args.cycles is not None:
+        return run_cycles(args)
+    check_flags(args)
     settings = settings_from_args(args)
     out = cli_args.check_outputs(args, "sweep", args.out or os.path.join(
         "out", f"sweep_{args.n}_seed{args.seed}"))

@@ -14,8 +14,18 @@ limits with held accelerations for a planner's nominal (`time_parameterize`).
 poses that hang the payload there, the global path, its timing, and the anti-sway plan along
 it under the crane's limits and the site's clearance (`jaxdp.plan_constrained`), judged for
 collisions and residual sway (`CycleMove`).
+
+`batch`: many moves: seeded random picks on the log piles and drops in the load space
+(`random_cycles`), planned as a batch with one compiled plan for all (`plan_cycles`), failures
+recorded by reason, and their summary (`summarize_cycles`).
 """
 
+from .batch import FAILURE_REASONS as FAILURE_REASONS
+from .batch import CycleBatch as CycleBatch
+from .batch import CycleCases as CycleCases
+from .batch import plan_cycles as plan_cycles
+from .batch import random_cycles as random_cycles
+from .batch import summarize_cycles as summarize_cycles
 from .move import RANGE_PAYLOADS as RANGE_PAYLOADS
 from .move import CycleMove as CycleMove
 from .move import Nearest as Nearest
