@@ -36,8 +36,9 @@ from .. import batching, validation
 from ..limits import ACTUATORS, RESIDUAL_SWAY, SWAY, TERMINAL, SafetyBounds, limit_report
 from ..metrics import Check, judge
 from ..model.params import CraneParams
-from ..planning.planner import PlannerConfig, plan
+from ..planning.planner import Plan, PlannerConfig, plan
 from ..planning.robust import FORMS, ParameterSamples, robust_plan_on, validate_samples
+from . import compaction
 from .scenarios import Scenarios, validate_scenarios
 
 __all__ = [
@@ -119,6 +120,12 @@ def _case(m, mass, params: CraneParams, config: PlannerConfig, check: Check, kee
           bounds: SafetyBounds = SafetyBounds()):
     p = params._replace(m=mass)
     dp = plan(m, p, config) if samples is None else robust_plan_on(m, samples, p, config, form)
+    return _verdict(dp, m, p, config, check, keep_plans, bounds)
+
+
+def _verdict(dp: Plan, m, p: CraneParams, config: PlannerConfig, check: Check,
+             keep_plans: bool, bounds: SafetyBounds):
+    """A case's row of `BatchResult` (but `ok`) from its plan `dp`, judged with crane `p`."""
     # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
     metrics, trajectory = jax.vmap(
         lambda xs, us: judge(xs, us, m, p, check, config.substeps, config.unroll)
@@ -153,6 +160,20 @@ def _plan_chunk(m, mass, params, config, check, keep_plans, samples=None, form="
                                          form, bounds))(m, mass)
 
 
+@functools.partial(jax.jit, static_argnames=("config", "check", "keep_plans", "bounds"))
+def _judge_chunk(plans, m, mass, params, config, check, keep_plans, bounds=SafetyBounds()):
+    return jax.vmap(lambda dp, mi, wi: _verdict(dp, mi, params._replace(m=wi), config, check,
+                                                keep_plans, bounds))(plans, m, mass)
+
+
+def _plan_chunk_compacted(m, mass, params, config, check, keep_plans, bounds=SafetyBounds()):
+    # The iterated passes with the finished cases dropped (`jaxdp.fleet.compaction`), then the
+    # same verdicts as `_plan_chunk` on the whole chunk.
+    n_dev = len(getattr(getattr(mass, "sharding", None), "device_set", ())) or 1
+    plans, _ = compaction.plan_iterated(m, mass, params, config, multiple=n_dev)
+    return _judge_chunk(plans, m, mass, params, config, check, keep_plans, bounds)
+
+
 def batch_check(scenarios: Scenarios, config: PlannerConfig, check_dt: float = 1e-3) -> Check:
     """The check of a batch: RK4 steps of at most `check_dt` for its longest tf."""
     tf_max = float(np.max(np.asarray(scenarios.maneuver.tf)))
@@ -161,9 +182,15 @@ def batch_check(scenarios: Scenarios, config: PlannerConfig, check_dt: float = 1
 
 def chunk_planner(config: PlannerConfig, params: CraneParams, check: Check,
                   keep_plans: bool = False, samples: ParameterSamples | None = None,
-                  form: str = "samples", bounds: SafetyBounds = SafetyBounds()) -> Callable:
+                  form: str = "samples", bounds: SafetyBounds = SafetyBounds(),
+                  compact: bool = False) -> Callable:
     """The function `plan_batch` maps over chunks: Scenarios chunk -> dict of per-case arrays
-    (`BatchResult`'s fields but `ok`; "us" only with keep_plans), judged against `bounds`."""
+    (`BatchResult`'s fields but `ok`; "us" only with keep_plans), judged against `bounds`;
+    with `compact` (the iterated method, no samples) its passes drop the finished cases
+    (`jaxdp.fleet.compaction`)."""
+    if compact and config.method == "iterated" and samples is None:
+        return lambda sc: _plan_chunk_compacted(sc.maneuver, sc.payload_mass, params, config,
+                                                check, keep_plans, bounds)
     return lambda sc: _plan_chunk(sc.maneuver, sc.payload_mass, params, config, check,
                                   keep_plans, samples, form, bounds)
 
@@ -304,6 +331,7 @@ def plan_batch(
     samples: ParameterSamples | None = None,
     form: str = "samples",
     bounds: SafetyBounds = SafetyBounds(),
+    compact: bool = False,
 ) -> BatchResult:
     """Plan and judge every case of `scenarios` (see the module docstring).
 
@@ -332,6 +360,13 @@ def plan_batch(
         plan is not told; terminal_error is then the samples' largest.
       form: the robust plan's form, "samples" or "sensitivity" (with `samples` only).
       bounds: the tolerances of an ok case (`jaxdp.limits.SafetyBounds`; static).
+      compact: the iterated method only (ignored by LNT and LCSI, which have nothing to
+        drop, and with `samples`): run its passes from the host, each on the cases still
+        running (`jaxdp.fleet.compaction`), instead of all `passes` passes on every case.
+        Equal results (inputs to round-off). A batch option, not a `PlannerConfig` field: it
+        changes how a batch is driven, not the plan (a single `jaxdp.plan` already stops
+        when done). Off by default: on the 2-core CPU it is not faster (docs/performance.md,
+        "Iterated batches that stop when done").
 
     Returns:
       `BatchResult` (NumPy arrays).
@@ -350,7 +385,7 @@ def plan_batch(
     if on_chunk is not None:
         report = lambda lo, hi, out: on_chunk(lo, hi, BatchResult.from_arrays(out))
     out = batching.map_chunks(chunk_planner(config, params, check, keep_plans, samples, form,
-                                            bounds),
+                                            bounds, compact),
                               scenarios,
                               chunk_size=chunk_size, devices=devices, progress=progress,
                               desc="planning", on_chunk=report, store=store)

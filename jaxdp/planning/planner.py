@@ -261,6 +261,89 @@ def _closed_loop_rollout(model: models.PlanningModel, xs_hat, us_hat, K, k, alph
     return jnp.concatenate([x0[None], xs], axis=0), us
 
 
+class IteratedCarry(NamedTuple):
+    """The iterated method's state between passes (`iterated_start`, `iterated_pass`).
+
+    Attributes:
+      xs: the latest accepted nonlinear rollout x_hat (N + 1, nX).
+      us: its inputs u_hat (N, 4).
+      cost: its Gamma (eq. 27), J.
+      running: the loop goes on (the last pass accepted a step and did not converge).
+      converged: the last pass met the tolerance (`Plan.converged`).
+      count: passes taken.
+    """
+
+    xs: Array
+    us: Array
+    cost: Array
+    running: Array
+    converged: Array
+    count: Array
+
+
+def _cost_fn(model: models.PlanningModel, h, config: PlannerConfig):
+    return lambda xs, us, ref: problem_cost(xs, us, ref, model.goal, h, config, model.scale)
+
+
+def iterated_start(model: models.PlanningModel, ubar, h, config: PlannerConfig,
+                   guess=None) -> IteratedCarry:
+    """The iterated method's state before its first pass: the rollout of `guess` (default the
+    quintic's inputs `ubar`), its cost, running, not converged, no passes taken."""
+    u_start = ubar if guess is None else guess
+    x_start = model.simulate(u_start)
+    J0 = _cost_fn(model, h, config)(x_start, u_start, ubar)
+    return IteratedCarry(x_start, u_start, J0, jnp.array(True), jnp.array(False), jnp.array(0))
+
+
+def iterated_pass(model: models.PlanningModel, ubar, h, config: PlannerConfig,
+                  carry: IteratedCarry) -> IteratedCarry:
+    """One pass of the iterated method (the module docstring): an LQ pass about the carry's
+    trajectory, the line search, the convergence test. Unbatched and traceable: the planner's
+    `lax.scan` runs it under `lax.cond` while `carry.running`; `jaxdp.fleet.compaction` vmaps
+    it over the cases still running, from the host."""
+    x_goal = model.goal
+    sim = model.simulate
+    cost_of = _cost_fn(model, h, config)
+    zero = jnp.zeros_like(model.x0)
+    alphas = jnp.asarray(_LINE_SEARCH, model.x0.dtype)
+    xs_hat, us_hat, J, _, _, count = carry
+    # Line search over forward passes: open loop u_hat + alpha du (du from the
+    # linear model, as in LNT; robust far from the optimum) and, with the Riccati
+    # solver, closed loop u_hat + alpha k + K (x - x_hat) (iLQR; faster near it).
+    # Keep the cheapest.
+    step = _lq_pass(model, xs_hat, us_hat, us_hat - ubar, xs_hat[-1] - x_goal, zero, h,
+                    config)
+    trial_us = us_hat[None] + alphas[:, None, None] * step.v[None]
+    trial_xs = jax.vmap(sim)(trial_us)
+    if step.K is not None:  # the Riccati solver's gains: closed-loop trials too
+        closed_xs, closed_us = jax.vmap(
+            lambda a: _closed_loop_rollout(model, xs_hat, us_hat, step.K, step.k, a,
+                                           config.unroll)
+        )(alphas)
+        trial_xs = jnp.concatenate([trial_xs, closed_xs], axis=0)
+        trial_us = jnp.concatenate([trial_us, closed_us], axis=0)
+    Js = jax.vmap(lambda xs, us: cost_of(xs, us, ubar))(trial_xs, trial_us)
+    Js = jnp.where(jnp.isfinite(Js), Js, jnp.inf)
+    best = jnp.argmin(Js)
+    accept = Js[best] < J
+    xs_new = jnp.where(accept, trial_xs[best], xs_hat)
+    us_new = jnp.where(accept, trial_us[best], us_hat)
+    J_new = jnp.where(accept, Js[best], J)
+    # Converged: an accepted step that lowered Gamma by at most tol |Gamma|, or, where
+    # none was accepted, a full step the Gauss-Newton model itself expects to gain at
+    # most that (the first-order rollout along it): a stationary point. A stall away
+    # from one ends the loop unconverged. (A branch: a single plan only forms the
+    # first-order rollout when no step was accepted.)
+    def stationary():
+        _, dxs = jax.jvp(sim, (us_hat,), (step.v,))
+        predicted = J - cost_of(xs_hat + dxs, us_hat + step.v, ubar)
+        return _within_tol(predicted, J, config.tol)
+
+    converged = jax.lax.cond(accept, lambda: _within_tol(J - J_new, J, config.tol),
+                             stationary)
+    return IteratedCarry(xs_new, us_new, J_new, accept & ~converged, converged, count + 1)
+
+
 class _Optimum(NamedTuple):
     us: Array
     xs: Array
@@ -313,55 +396,16 @@ def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig,
 
     else:  # iterated LNT
 
-        alphas = jnp.asarray(_LINE_SEARCH, x0.dtype)
-
-        def gauss_newton_step(carry):
-            xs_hat, us_hat, J, _, _, count = carry
-            # Line search over forward passes: open loop u_hat + alpha du (du from the
-            # linear model, as in LNT; robust far from the optimum) and, with the Riccati
-            # solver, closed loop u_hat + alpha k + K (x - x_hat) (iLQR; faster near it).
-            # Keep the cheapest.
-            step = _lq_pass(model, xs_hat, us_hat, us_hat - ubar, xs_hat[-1] - x_goal, zero, h,
-                            config)
-            trial_us = us_hat[None] + alphas[:, None, None] * step.v[None]
-            trial_xs = jax.vmap(sim)(trial_us)
-            if step.K is not None:  # the Riccati solver's gains: closed-loop trials too
-                closed_xs, closed_us = jax.vmap(
-                    lambda a: _closed_loop_rollout(model, xs_hat, us_hat, step.K, step.k, a,
-                                                   config.unroll)
-                )(alphas)
-                trial_xs = jnp.concatenate([trial_xs, closed_xs], axis=0)
-                trial_us = jnp.concatenate([trial_us, closed_us], axis=0)
-            Js = jax.vmap(lambda xs, us: cost_of(xs, us, ubar))(trial_xs, trial_us)
-            Js = jnp.where(jnp.isfinite(Js), Js, jnp.inf)
-            best = jnp.argmin(Js)
-            accept = Js[best] < J
-            xs_new = jnp.where(accept, trial_xs[best], xs_hat)
-            us_new = jnp.where(accept, trial_us[best], us_hat)
-            J_new = jnp.where(accept, Js[best], J)
-            # Converged: an accepted step that lowered Gamma by at most tol |Gamma|, or, where
-            # none was accepted, a full step the Gauss-Newton model itself expects to gain at
-            # most that (the first-order rollout along it): a stationary point. A stall away
-            # from one ends the loop unconverged. (A branch: a single plan only forms the
-            # first-order rollout when no step was accepted.)
-            def stationary():
-                _, dxs = jax.jvp(sim, (us_hat,), (step.v,))
-                predicted = J - cost_of(xs_hat + dxs, us_hat + step.v, ubar)
-                return _within_tol(predicted, J, config.tol)
-
-            converged = jax.lax.cond(accept, lambda: _within_tol(J - J_new, J, config.tol),
-                                     stationary)
-            return xs_new, us_new, J_new, accept & ~converged, converged, count + 1
-
         def iteration(carry, _):
             # Once stopped (converged or stalled), later iterations are skipped: a real branch
             # for a single plan on the CPU (early exit), a select under vmap; differentiable
             # either way.
-            carry = jax.lax.cond(carry[3], gauss_newton_step, lambda c: c, carry)
-            return carry, (carry[2], carry[0][-1])
+            carry = jax.lax.cond(carry.running,
+                                 lambda c: iterated_pass(model, ubar, h, config, c),
+                                 lambda c: c, carry)
+            return carry, (carry.cost, carry.xs[-1])
 
-        J0 = cost_of(x_start, u_start, ubar)
-        init = (x_start, u_start, J0, jnp.array(True), jnp.array(False), jnp.array(0))
+        init = iterated_start(model, ubar, h, config, guess)
         (xs, us, _, _, converged, iterations), (cost, finals) = jax.lax.scan(
             iteration, init, None, length=config.passes
         )
@@ -369,16 +413,27 @@ def _optimize(model: models.PlanningModel, ubar, h, config: PlannerConfig,
     return _Optimum(us, xs, xbar, cost, finals, iterations, converged)
 
 
-def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
+def _single_problem(m: Maneuver, params: CraneParams, config: PlannerConfig):
+    """h, the quintic's inputs u_bar and the crane's `PlanningModel` of one maneuver."""
     h, x0, ubar = _nominal_inputs(m, config)
     x_goal = goal_state(m).astype(x0.dtype)
     model = models.single(x0, x_goal, h, params, config.discretization, config.substeps,
                           config.unroll)
-    opt = _optimize(model, ubar, h, config)
-    err = jnp.linalg.norm(opt.final_states - x_goal[None], axis=-1)
+    return h, ubar, model
+
+
+def _plan_of(m: Maneuver, params: CraneParams, h, ubar, model: models.PlanningModel,
+             opt: _Optimum) -> Plan:
+    """The `Plan` of an optimizer's result on `_single_problem`'s model."""
+    err = jnp.linalg.norm(opt.final_states - model.goal[None], axis=-1)
     finite = jnp.all(jnp.isfinite(opt.us)) & jnp.all(jnp.isfinite(opt.xs))
     return Plan(opt.us, opt.xs, ubar, opt.nominal_xs, h, opt.cost, err, opt.iterations,
                 opt.converged, finite, physically_valid(m, params))
+
+
+def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
+    h, ubar, model = _single_problem(m, params, config)
+    return _plan_of(m, params, h, ubar, model, _optimize(model, ubar, h, config))
 
 
 def _plan_full_precision(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
