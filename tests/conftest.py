@@ -17,7 +17,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SLOW_FILES = ("test_notebooks.py", "test_robust.py", "test_planner.py", "test_cli.py",
               "test_tfsearch.py", "test_controlled.py", "test_replan.py", "test_multihost.py",
               "test_sweep_batch.py", "test_faults.py", "test_constrained.py",
-              "test_site_sim.py", "test_cycle_move.py", "test_cycle_batch.py")
+              "test_site_sim.py", "test_cycle_move.py", "test_cycle_batch.py",
+              "test_cycle_shortest.py")
 
 
 def pytest_collection_modifyitems(items):

@@ -72,7 +72,10 @@ JSON keys: ok (the verdict: finite, collision-free, the constrained plan
   velocity_ratio, acceleration_ratio}, steps, payload_range_kg,
   sample_payloads_kg, site, limits, plan_seconds (the constrained planning,
   compilation included on a first run), path_seconds, seconds, dtype,
-  jax_version, jaxdp_version, device, x64, files.
+  jax_version, jaxdp_version, device, x64, files; with --shortest: shortest
+  {found, tf_min_s, tf_below_s (the longest tf found not ok below it),
+  bang_bang_s (no move within the limits is shorter), path_tf_s, rel_tol, tried
+  [{tf_s, ok, reasons}]}, the rest describing the move at tf_min_s.
 
 exit codes: 0 the move is ok; 3 it is finite and its files are written, but not
   ok (see verdict.reasons); 1 the plan or its simulation is not finite; 2 bad
@@ -117,6 +120,13 @@ def add_parser(sub) -> None:
     p.add_argument("--tf", type=float, default=None, metavar="S",
                    help="the move's duration [s], > 0 (default: the global path's shortest "
                    "timing within the actuator limits)")
+    p.add_argument("--shortest", action="store_true",
+                   help="find the shortest ok move instead (jaxdp.cycle.shortest_cycle: from "
+                   "the path's timing, bisected down to within --shortest-tol of the longest "
+                   "tf found not ok); not with --tf")
+    p.add_argument("--shortest-tol", type=float, default=0.02, metavar="REL",
+                   help="--shortest stops when the shortest tf found ok is within this "
+                   "fraction of the longest found not ok, in (0, 1) (default 0.02)")
     p.add_argument("--seed", type=int, default=0, metavar="K",
                    help="seed of the global path's planner (RRT-Connect), >= 0 (default 0)")
     cli_args.add_bounds_arguments(p)
@@ -141,9 +151,16 @@ def _site(path):
 def run(args) -> int:
     from ..cycle.move import plan_cycle
     from ..cycle.path import NoPathError, PathConfig
+    from ..cycle.shortest import shortest_cycle
     from ..planning.planner import PlannerConfig
     from ..validation import integer
 
+    if args.shortest and args.tf is not None:
+        error("--tf and --shortest exclude each other: --shortest chooses tf")
+        return EXIT_USAGE
+    if not 0 < args.shortest_tol < 1:
+        error(f"--shortest-tol must be in (0, 1), got {args.shortest_tol:g}")
+        return EXIT_USAGE
     outdir = cli_args.check_outputs(args, "cycle", args.out or DEFAULT_OUT)
     cli_args.set_precision("float64")
     bounds = cli_args.safety_bounds(args)
@@ -159,10 +176,16 @@ def run(args) -> int:
         elif not args.quiet:
             print(f"jaxdp cycle: {text} ...", file=sys.stderr, flush=True)
 
+    options = dict(payload_range=args.payload_range, clearance=args.clearance,
+                   steps=args.steps, path_config=path_config, bounds=bounds, progress=say)
+    shortest = None
     try:
-        move = plan_cycle(site, args.pick, args.drop, payload_range=args.payload_range,
-                          clearance=args.clearance, steps=args.steps, tf=args.tf,
-                          path_config=path_config, bounds=bounds, progress=say)
+        if args.shortest:
+            shortest = shortest_cycle(site, args.pick, args.drop, rel_tol=args.shortest_tol,
+                                      **options)
+            move = shortest.move
+        else:
+            move = plan_cycle(site, args.pick, args.drop, tf=args.tf, **options)
     except NoPathError as e:
         error(f"no path from --pick to --drop clear of the site: {e.path.reason}; try another "
               "--seed, or a pick or drop further from the obstacles")
@@ -172,6 +195,13 @@ def run(args) -> int:
               f"{move.tf:g} s); try more --steps or a longer --tf")
         return EXIT_FAILED
     summary = cycle_summary(move, site_name, bounds, path_config)
+    if shortest is not None:
+        summary["shortest"] = {
+            "found": shortest.found, "tf_min_s": shortest.tf_min if shortest.found else None,
+            "tf_below_s": shortest.tf_below, "bang_bang_s": shortest.bang_bang,
+            "path_tf_s": shortest.path_tf, "rel_tol": args.shortest_tol,
+            "tried": [{"tf_s": t, "ok": ok, "reasons": list(r)} for t, ok, r in zip(
+                shortest.tried_tf, shortest.tried_ok, shortest.tried_reasons)]}
     if outdir is not None:
         summary["files"] = write_files(outdir, move, site, summary)
     code = emit(args, summary, format_table)

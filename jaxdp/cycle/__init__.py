@@ -15,6 +15,9 @@ poses that hang the payload there, the global path, its timing, and the anti-swa
 it under the crane's limits and the site's clearance (`jaxdp.plan_constrained`), judged for
 collisions and residual sway (`CycleMove`).
 
+`shortest`: the shortest ok move (`shortest_cycle`): from the path's timing, bisected on the
+move's verdict down toward the straight move's bang-bang bound.
+
 `batch`: many moves: seeded random picks on the log piles and drops in the load space
 (`random_cycles`), planned as a batch with one compiled plan for all (`plan_cycles`), failures
 recorded by reason, and their summary (`summarize_cycles`).
@@ -51,6 +54,8 @@ from .path import pose_clearance as pose_clearance
 from .path import pose_clearances as pose_clearances
 from .path import shortcut as shortcut
 from .path import time_parameterize as time_parameterize
+from .shortest import ShortestCycle as ShortestCycle
+from .shortest import shortest_cycle as shortest_cycle
 from .site import BODY_NAMES as BODY_NAMES
 from .site import BodyRadii as BodyRadii
 from .site import Box as Box
