@@ -18,7 +18,7 @@ SLOW_FILES = ("test_notebooks.py", "test_robust.py", "test_planner.py", "test_cl
               "test_tfsearch.py", "test_controlled.py", "test_replan.py", "test_multihost.py",
               "test_sweep_batch.py", "test_faults.py", "test_constrained.py",
               "test_site_sim.py", "test_cycle_move.py", "test_cycle_batch.py",
-              "test_cycle_shortest.py")
+              "test_cycle_shortest.py", "test_compaction.py")
 
 
 def pytest_collection_modifyitems(items):
