@@ -179,3 +179,40 @@ def test_planning_along_a_global_path_damps_its_sway_and_keeps_clear():
     with pytest.raises(jaxdp.SettingError) as e:
         plan_constrained(m, P, CONFIG, reference=timed.us[:-1])
     assert e.value.name == "reference"
+
+
+def test_timed_waypoints_are_passed_within_their_tolerance():
+    from jaxdp.planning.constrained import waypoints_at
+
+    m, N = jaxdp.maneuver("B"), 40
+    config = jaxdp.PlannerConfig(steps=N)
+    free = plan_constrained(m, config=config)
+    q_mid = np.asarray(free.plan.xs[20])[[0, 2, 4, 6]]
+    target = q_mid + np.array([0.08, -0.03, 0.0, 0.05])  # off the free plan's pose
+    c = plan_constrained(m, config=config, waypoints=waypoints_at([20], [target], N, 0.005))
+    off = np.asarray(c.plan.xs[20])[[0, 2, 4, 6]] - target
+    assert bool(c.feasible) and np.abs(off).max() <= 0.005 + 1e-3 * 0.005
+    # the constraint is what moved it: free, the pose at step 20 is 0.08 rad away
+    assert np.abs(np.asarray(free.plan.xs[20])[[0, 2, 4, 6]] - target).max() > 0.07
+    report = jaxdp.check_plan(c.plan.us, m, P)
+    assert bool(report.ok)  # still at the goal, sway-free and within the limits
+    # the waypoint's constraint rows are +-(q - pose) - tol at its step, -1 elsewhere
+    wp = waypoints_at([20], [target], N, 0.005)
+    g = jax.vmap(lambda x, u, q, a: constraint_values(x, u, P, Constraints(), None,
+                                                      (q, a, wp.tol)))(
+        c.plan.xs[:-1], c.plan.us, wp.q, wp.active)
+    np.testing.assert_allclose(g[20, -8:-4], off - 0.005, atol=1e-12)
+    np.testing.assert_allclose(g[20, -4:], -off - 0.005, atol=1e-12)
+    assert np.all(g[np.arange(N) != 20][:, -8:] == -1.0)
+
+
+@pytest.mark.parametrize("steps, poses, word", [
+    ([0], [[0.0] * 4], "within 1"), ([40], [[0.0] * 4], "within 1"),
+    ([5, 6], [[0.0] * 4], "one pose per step"), ([5], [[float("nan")] * 4], "finite"),
+])
+def test_bad_waypoints_are_named(steps, poses, word):
+    from jaxdp.planning.constrained import waypoints_at
+
+    with pytest.raises(jaxdp.SettingError) as e:
+        waypoints_at(steps, poses, 40)
+    assert e.value.name == "waypoints" and word in str(e.value)

@@ -298,3 +298,16 @@ def test_plot_cycle_draws_the_site_and_the_move(tmp_path):
     assert len(fig.axes) == 1 and (tmp_path / "c.png").is_file()
     with pytest.raises(ValueError, match=r"\(T, 3, 3\)"):
         plotting.plot_cycle(SITE, {"bad": payload})
+
+
+def test_the_waypoint_timed_move_passes_the_paths_via_points(move):
+    timed = plan_cycle(SITE, PICK, DROP, P, steps=N, waypoint_tol=0.01)
+    k = timed.timed.via_index[1:-1]
+    assert len(k) >= 1 and timed.ok
+    q = np.asarray(timed.constrained.plan.xs)[k][:, [0, 2, 4, 6]]
+    err = np.abs(q - timed.path.via_points[1:-1]).max()
+    assert err <= 0.01 * (1 + 2e-3) and timed.waypoint_error == pytest.approx(err, abs=1e-12)
+    # free of them, the plan leaves the via-points by more than the tolerance
+    free = np.asarray(move.constrained.plan.xs)[k][:, [0, 2, 4, 6]]
+    assert np.abs(free - move.path.via_points[1:-1]).max() > 0.02
+    assert np.isnan(move.waypoint_error)

@@ -75,7 +75,9 @@ JSON keys: ok (the verdict: finite, collision-free, the constrained plan
   jax_version, jaxdp_version, device, x64, files; with --shortest: shortest
   {found, tf_min_s, tf_below_s (the longest tf found not ok below it),
   bang_bang_s (no move within the limits is shorter), path_tf_s, rel_tol, tried
-  [{tf_s, ok, reasons}]}, the rest describing the move at tf_min_s.
+  [{tf_s, ok, reasons}]}, the rest describing the move at tf_min_s; waypoints
+  {tol, max_error (the largest joint error at the via-points' steps [rad, m]),
+  steps} with --waypoint-tol, else null.
 
 exit codes: 0 the move is ok; 3 it is finite and its files are written, but not
   ok (see verdict.reasons); 1 the plan or its simulation is not finite; 2 bad
@@ -120,6 +122,10 @@ def add_parser(sub) -> None:
     p.add_argument("--tf", type=float, default=None, metavar="S",
                    help="the move's duration [s], > 0 (default: the global path's shortest "
                    "timing within the actuator limits)")
+    p.add_argument("--waypoint-tol", type=float, default=None, metavar="TOL",
+                   help="the waypoint-timed variant: the plan passes the global path's "
+                   "via-points at the timed path's own times, each joint within TOL [rad, m], "
+                   "> 0 (default: the path is the plan's reference and first guess only)")
     p.add_argument("--shortest", action="store_true",
                    help="find the shortest ok move instead (jaxdp.cycle.shortest_cycle: from "
                    "the path's timing, bisected down to within --shortest-tol of the longest "
@@ -158,6 +164,9 @@ def run(args) -> int:
     if args.shortest and args.tf is not None:
         error("--tf and --shortest exclude each other: --shortest chooses tf")
         return EXIT_USAGE
+    if args.waypoint_tol is not None and not args.waypoint_tol > 0:
+        error(f"--waypoint-tol must be > 0 [rad, m], got {args.waypoint_tol:g}")
+        return EXIT_USAGE
     if not 0 < args.shortest_tol < 1:
         error(f"--shortest-tol must be in (0, 1), got {args.shortest_tol:g}")
         return EXIT_USAGE
@@ -177,7 +186,8 @@ def run(args) -> int:
             print(f"jaxdp cycle: {text} ...", file=sys.stderr, flush=True)
 
     options = dict(payload_range=args.payload_range, clearance=args.clearance,
-                   steps=args.steps, path_config=path_config, bounds=bounds, progress=say)
+                   steps=args.steps, path_config=path_config, bounds=bounds, progress=say,
+                   waypoint_tol=args.waypoint_tol)
     shortest = None
     try:
         if args.shortest:
@@ -195,6 +205,9 @@ def run(args) -> int:
               f"{move.tf:g} s); try more --steps or a longer --tf")
         return EXIT_FAILED
     summary = cycle_summary(move, site_name, bounds, path_config)
+    summary["waypoints"] = (None if args.waypoint_tol is None else
+                            {"tol": args.waypoint_tol, "max_error": move.waypoint_error,
+                             "steps": [int(k) for k in move.timed.via_index[1:-1]]})
     if shortest is not None:
         summary["shortest"] = {
             "found": shortest.found, "tf_min_s": shortest.tf_min if shortest.found else None,

@@ -54,10 +54,17 @@ from jaxtyping import ArrayLike, Float
 from .. import validation
 from ..limits import CONSTRAINT_NAMES, SafetyBounds, limit_report
 from ..metrics import Check, resimulate
+from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
 from ..model.params import CraneParams
 from ..model.validity import validate_params
-from ..planning.constrained import ALConfig, ConstrainedPlan, Constraints, plan_constrained
+from ..planning.constrained import (
+    ALConfig,
+    ConstrainedPlan,
+    Constraints,
+    plan_constrained,
+    waypoints_at,
+)
 from ..planning.planner import PlannerConfig
 from ..planning.robust import ParameterSamples, parameter_range
 from .path import (
@@ -147,6 +154,8 @@ class CycleMove(NamedTuple):
       plan_seconds: the constrained planning's wall time [s], compilation included on a first
         call with these shapes and settings.
       seconds: the whole call's wall time [s].
+      waypoint_error: with ``waypoint_tol``, the largest |q(x_k) - q_via| over the path's
+        interior via-points at their timed steps k and the joints [rad, m]; NaN without.
     """
 
     pick: Float[np.ndarray, " 3"]
@@ -178,6 +187,7 @@ class CycleMove(NamedTuple):
     path_seconds: float
     plan_seconds: float
     seconds: float
+    waypoint_error: float = math.nan
 
 
 def _point(name: str, value) -> np.ndarray:
@@ -281,6 +291,7 @@ def plan_cycle(
     bounds: SafetyBounds = SafetyBounds(),
     check: Check | None = None,
     progress: Callable[[str], None] | None = None,
+    waypoint_tol: float | None = None,
 ) -> CycleMove:
     """Plan one move of the work cycle from `pick` to `drop` (the module's text: the path, its
     timing, the plan of eq. 27 under the limits and the site's clearance, its judgement).
@@ -314,6 +325,10 @@ def plan_cycle(
         ``Check.with_step(1e-3, tf, steps)`` (`jaxdp.cycle.plan_cycles` passes one for the
         longest tf of its batch, so that its moves share one compiled judgement).
       progress: called with a line of text before each stage (None: silent).
+      waypoint_tol: the waypoint-timed variant: the plan passes the global path's interior
+        via-points at the timed path's own steps, each joint within this [rad, m], > 0
+        (`jaxdp.planning.constrained.Waypoints`); None: the path is the plan's reference and
+        first guess only.
 
     Returns:
       `CycleMove`.
@@ -342,7 +357,7 @@ def plan_cycle(
     say = progress or (lambda text: None)
     pick, drop = _point("pick", pick), _point("drop", drop)
     s = _settings(site, params, payload_range, payload_samples, clearance, steps, tf,
-                  path_config, al, bounds, check)
+                  path_config, al, bounds, check, waypoint_tol)
     route = _route(site, pick, drop, params, s, say)
     return _plan_route(site, pick, drop, params, s, route, s.check, say, start)
 
@@ -359,10 +374,11 @@ class _Settings(NamedTuple):
     al: ALConfig
     bounds: SafetyBounds
     check: Check | None
+    waypoint_tol: float | None = None
 
 
 def _settings(site, params, payload_range, payload_samples, clearance, steps, tf, path_config,
-              al, bounds, check) -> _Settings:
+              al, bounds, check, waypoint_tol=None) -> _Settings:
     """Every setting of `plan_cycle` but the points checked (`SettingError` naming it)."""
     payload_range = _payload_range(payload_range)
     payload_samples = validation.integer("payload_samples", payload_samples, 2)
@@ -377,6 +393,8 @@ def _settings(site, params, payload_range, payload_samples, clearance, steps, tf
     if check is not None and not isinstance(check, Check):
         raise validation.SettingError("check", f"check must be a jaxdp.Check or None, got "
                                       f"{type(check).__name__}")
+    if waypoint_tol is not None:
+        waypoint_tol = validation.number("waypoint_tol", waypoint_tol, above=0)
     path_config = PathConfig(*path_config).validate()
     al = ALConfig(*al).validate()
     bounds = SafetyBounds(*bounds).validate()
@@ -386,7 +404,7 @@ def _settings(site, params, payload_range, payload_samples, clearance, steps, tf
                parameter_range(params, count=payload_samples, placement="lobatto",
                                m=payload_range))
     return _Settings(payload_range, samples, clearance, steps, tf, path_config, al, bounds,
-                     check)
+                     check, waypoint_tol)
 
 
 def _route(site, pick, drop, params, s: _Settings, say) -> tuple:
@@ -415,10 +433,13 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
     config = PlannerConfig(steps=steps)
     constraints = Constraints(fraction=1.0 - al.tol, clearance=clearance,
                               radii=path_config.radii)
+    interior = (np.asarray(timed.via_index[1:-1], int), np.asarray(path.via_points[1:-1]))
+    waypoints = (waypoints_at(*interior, steps, s.waypoint_tol)
+                 if s.waypoint_tol is not None and len(interior[0]) else None)
     t0 = time.perf_counter()
     constrained = jax.block_until_ready(plan_constrained(
         m, params, config, constraints, al, samples=samples, site=site,
-        reference=jnp.asarray(timed.us, dtype)))
+        reference=jnp.asarray(timed.us, dtype), waypoints=waypoints))
     plan_seconds = time.perf_counter() - t0
 
     say("judging the move")
@@ -450,6 +471,10 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
            if not feasible else [])
         + [n for n, v in zip(CONSTRAINT_NAMES, worst) if not v <= 0])
     residual_deg = residual * (180.0 / math.pi)
+    waypoint_error = math.nan
+    if s.waypoint_tol is not None:
+        q = np.asarray(constrained.plan.xs)[interior[0]][:, state.JOINTS]
+        waypoint_error = float(np.abs(q - interior[1]).max()) if len(interior[0]) else 0.0
     return CycleMove(
         pick=pick, drop=drop, q_pick=q_pick, q_drop=q_drop, path=path, timed=timed,
         maneuver=m, constrained=constrained, samples=samples, tf=float(timed.tf),
@@ -461,4 +486,4 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
         constraints=worst, feasible=feasible, finite=finite,
         ok=finite and collision_free and feasible and not reasons, reasons=reasons,
         path_seconds=float(path.seconds), plan_seconds=plan_seconds,
-        seconds=time.perf_counter() - start)
+        seconds=time.perf_counter() - start, waypoint_error=waypoint_error)

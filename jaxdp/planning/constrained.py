@@ -22,6 +22,11 @@ give Q_k, R_k, S_k, y_k, z_k) and a line search over closed-loop forward passes 
 then lambda <- max(0, lambda + mu g) and mu <- `growth` mu. Every loop is a `lax.scan` of fixed
 length, so the planner vmaps over maneuvers and differentiates in tf like the others.
 
+Timed waypoints (`Waypoints`, the follow-up planners' waypoint-timed variant): at chosen
+steps k the joints q(x_k) must lie within `tol` of given poses q_k*, as the inequalities
++-(q(x_k) - q_k*) - tol <= 0 (inactive, -1, at every other step): a plan that passes a global
+path's via-points at the path's own times (`jaxdp.plan_cycle(..., waypoints=True)`).
+
 `max_violation` is the largest g over the final plan's steps (<= 0: every constraint met);
 `feasible` is ``max_violation <= tol``. The plan starts from the unconstrained planner's first
 guess (the quintic) or a given warm start; for a robust plan (`jaxdp.planning.models.ensemble`)
@@ -59,8 +64,8 @@ from .robust import ParameterSamples, validate_samples
 #: The line search's step sizes (`optimize_constrained`).
 _LINE_SEARCH_AL = tuple(0.5**i for i in range(14))
 
-__all__ = ["Constraints", "ALConfig", "ConstrainedPlan", "constraint_values",
-           "plan_constrained"]
+__all__ = ["Constraints", "ALConfig", "ConstrainedPlan", "Waypoints", "waypoints_at",
+           "constraint_values", "plan_constrained"]
 
 
 class Constraints(NamedTuple):
@@ -124,6 +129,46 @@ class ALConfig(NamedTuple):
         return self
 
 
+class Waypoints(NamedTuple):
+    """Timed waypoints: poses the joints pass at given steps (data; vmappable).
+
+    Attributes:
+      q: the pose q_k* at each step k (th1, th2, th3 [rad], d4 [m]), shape (N, 4) (any values
+        where not active).
+      active: the steps with a waypoint, shape (N,) bool (step k: the state x_k at t_k).
+      tol: each joint within this of q_k* at an active step [rad, m], scalar > 0.
+    """
+
+    q: Float[Array, "N 4"]
+    active: Array
+    tol: Float[Array, ""]
+
+
+def waypoints_at(steps, poses, n_steps: int, tol: float = 0.01) -> Waypoints:
+    """`Waypoints` on an `n_steps` grid from grid indices `steps` (K,), each in [1, N - 1]
+    (the start and the goal are the maneuver's own), and their poses (K, 4)."""
+    import numpy as np
+
+    steps = np.asarray(steps, dtype=int).reshape(-1)
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4)
+    if steps.shape[0] != poses.shape[0]:
+        raise validation.SettingError(
+            "waypoints", f"waypoints need one pose per step, got {steps.shape[0]} steps and "
+            f"{poses.shape[0]} poses")
+    if np.any((steps < 1) | (steps > n_steps - 1)):
+        raise validation.SettingError(
+            "waypoints", f"waypoint steps must be within 1 .. {n_steps - 1} (the start and "
+            f"the goal are the maneuver's own), got {steps.tolist()}")
+    if not np.all(np.isfinite(poses)):
+        raise validation.SettingError("waypoints", "waypoint poses must be finite")
+    validation.number("tol", tol, above=0)
+    q = np.zeros((n_steps, 4))
+    q[steps] = poses
+    active = np.zeros(n_steps, bool)
+    active[steps] = True
+    return Waypoints(jnp.asarray(q), jnp.asarray(active), jnp.asarray(float(tol)))
+
+
 class ConstrainedPlan(NamedTuple):
     """A plan under constraints.
 
@@ -143,12 +188,15 @@ class ConstrainedPlan(NamedTuple):
 
 
 def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: CraneParams,
-                      constraints: Constraints, site: Site | None = None) -> Float[Array, " m"]:
+                      constraints: Constraints, site: Site | None = None,
+                      waypoint=None) -> Float[Array, " m"]:
     """g(x, u) of one step (met where <= 0): the selected limits as fractions, the caller's
-    `stage` constraints, then, with a `site` and `Constraints.clearance`, clearance - d for
-    every (body, obstacle) pair [m]; x is the crane's state (12,) or a robust model's stack
-    (S copies of 12, the same joints): the limits read the first copy, the clearance every
-    copy (each sample's grapple and payload swing their own way)."""
+    `stage` constraints, with a `site` and `Constraints.clearance`, clearance - d for every
+    (body, obstacle) pair [m], then, with a `waypoint` (this step's pose (4,), whether it is
+    active, the tolerance), +-(q - pose) - tol [rad, m] where active (-1 elsewhere); x is the
+    crane's state (12,) or a robust model's stack (S copies of 12, the same joints): the
+    limits and waypoints read the first copy, the clearance every copy (each sample's grapple
+    and payload swing their own way)."""
     copies = x.reshape(-1, 12)
     x = copies[0]
     parts = []
@@ -165,6 +213,10 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
     if site is not None and constraints.clearance is not None:
         d = jax.vmap(lambda c: body_distances(c, site, params, constraints.radii))(copies)
         parts.append((constraints.clearance - d).reshape(-1).astype(u.dtype))
+    if waypoint is not None:
+        pose, active, tol = waypoint
+        off = x[state.JOINTS] - pose.astype(x.dtype)
+        parts.append(jnp.where(active, jnp.concatenate([off - tol, -off - tol]), -1.0))
     if not parts:
         return jnp.zeros((0,), u.dtype)
     return jnp.concatenate(parts)
@@ -177,15 +229,28 @@ def _al_terms(g, lam, mu):
 
 def optimize_constrained(model: models.PlanningModel, ubar, h, params: CraneParams,
                          config: PlannerConfig, constraints: Constraints, al: ALConfig,
-                         guess=None, site: Site | None = None):
+                         guess=None, site: Site | None = None,
+                         waypoints: Waypoints | None = None):
     """AL-iLQR on `model` (the module docstring). Returns (us, xs, cost per outer update,
     multipliers, max violation, converged)."""
     x_goal, scale = model.goal, model.scale
     s2 = jnp.ones_like(x_goal) if scale is None else scale**2
     w = _effort_weight(h, config)
     p = jnp.asarray(config.penalty, x_goal.dtype)
-    g_of = lambda x, u: constraint_values(x, u, params, constraints, site)
-    g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us)
+    N = ubar.shape[0]
+    if waypoints is None:  # no step's waypoint active
+        waypoints = Waypoints(jnp.zeros((N, 4), ubar.dtype), jnp.zeros(N, bool),
+                              jnp.ones((), ubar.dtype))
+        use_waypoints = False
+    else:
+        use_waypoints = True
+    per_step = (waypoints.q, waypoints.active)
+
+    def g_of(x, u, pose, active):
+        wp = (pose, active, waypoints.tol) if use_waypoints else None
+        return constraint_values(x, u, params, constraints, site, wp)
+
+    g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us, *per_step)
     eq27 = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config, scale)
     us0 = ubar if guess is None else guess
     xs0 = model.simulate(us0)
@@ -204,7 +269,8 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
         xs, us, lam, mu = carry
         A, B = jax.vmap(model.jacobians)(xs[:-1], us)
         g = g_all(xs, us)
-        gx, gu = jax.vmap(jax.jacfwd(g_of, argnums=(0, 1)))(xs[:-1], us)  # (N, m, nX), (N, m, 4)
+        gx, gu = jax.vmap(jax.jacfwd(g_of, argnums=(0, 1)))(xs[:-1], us, *per_step)
+        # (N, m, nX), (N, m, 4)
         force = jnp.maximum(0.0, lam + mu * g)  # the active constraints' multipliers
         active = (lam + mu * g > 0).astype(g.dtype)
         Q = mu * jnp.einsum("km,kmi,kmj->kij", active, gx, gx)
@@ -213,7 +279,6 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
                                                                   gu, gu)
         y = jnp.einsum("km,kmi->ki", force, gx)
         z = w * (us - ubar) + jnp.einsum("km,kmi->ki", force, gu)
-        N = us.shape[0]
         problem = LQProblem(A, B, jnp.zeros((N, nX), g.dtype), Q, R, S, y, z,
                             jnp.zeros(N, g.dtype), p * jnp.diag(s2), p * s2 * (xs[-1] - x_goal),
                             jnp.zeros((), g.dtype))
@@ -259,7 +324,7 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
 def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConfig,
                            constraints: Constraints, al: ALConfig,
                            samples: ParameterSamples | None,
-                           site: Site | None, reference) -> ConstrainedPlan:
+                           site: Site | None, reference, waypoints=None) -> ConstrainedPlan:
     h, x0, ubar = _nominal_inputs(m, config)
     if reference is not None:  # a given nominal (a timed global path) in place of the quintic
         ubar = jnp.asarray(reference, x0.dtype)
@@ -274,7 +339,8 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
                                 jnp.asarray(samples.weights, x0.dtype), config.discretization,
                                 config.substeps, config.unroll)
     us, xs, cost, lam, worst, converged = optimize_constrained(model, ubar, h, params, config,
-                                                               constraints, al, site=site)
+                                                               constraints, al, site=site,
+                                                               waypoints=waypoints)
     xs = single.simulate(us)  # the plan on `params`, as for any plan
     err = jnp.linalg.norm(xs[-1] - x_goal)
     finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
@@ -284,10 +350,10 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
     return ConstrainedPlan(plan, worst, worst <= al.tol, lam)
 
 
-def _full_precision(m, params, config, constraints, al, samples, site, reference):
+def _full_precision(m, params, config, constraints, al, samples, site, reference, waypoints):
     with jax.default_matmul_precision("highest"):
         return _plan_constrained_impl(m, params, config, constraints, al, samples, site,
-                                      reference)
+                                      reference, waypoints)
 
 
 _plan_constrained_jit = jax.jit(_full_precision,
@@ -300,7 +366,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
                      al: ALConfig = ALConfig(),
                      samples: ParameterSamples | None = None,
                      site: Site | None = None,
-                     reference: Float[ArrayLike, "N 4"] | None = None) -> ConstrainedPlan:
+                     reference: Float[ArrayLike, "N 4"] | None = None,
+                     waypoints: Waypoints | None = None) -> ConstrainedPlan:
     """Plan one maneuver subject to `constraints` (the module docstring; jitted, vmappable).
 
     Args:
@@ -319,6 +386,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
         reference r of eq. 27 and as the first guess: a timed global path
         (`jaxdp.cycle.path.time_parameterize`'s `us`, from the maneuver's q0 at rest to its qf
         at rest on the same N-step grid of its tf).
+      waypoints: timed waypoints (`Waypoints`, `waypoints_at`) on the plan's N-step grid: the
+        joints within `tol` of each pose at its step.
 
     Returns:
       `ConstrainedPlan`.
@@ -355,5 +424,13 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
             raise validation.SettingError(
                 "reference", f"reference must hold (steps, 4) = ({config.steps}, 4) held "
                 f"inputs, got shape {shape}")
+    if waypoints is not None:
+        waypoints = Waypoints(*waypoints)
+        shapes = (tuple(jnp.shape(waypoints.q)), tuple(jnp.shape(waypoints.active)))
+        if shapes != ((config.steps, 4), (config.steps,)):
+            raise validation.SettingError(
+                "waypoints", f"waypoints must hold q (steps, 4) and active (steps,) on the "
+                f"plan's grid of {config.steps} steps, got shapes {shapes[0]} and {shapes[1]}"
+                " (jaxdp.planning.constrained.waypoints_at builds them)")
     return _plan_constrained_jit(maneuver, params, config, constraints, al, samples, site,
-                                 reference)
+                                 reference, waypoints)
