@@ -1,4 +1,4 @@
-"""The RK4 step's Jacobians A_k, B_k, six ways, against `jax.jacfwd` of the full step.
+"""The RK4 step's Jacobians A_k, B_k, seven ways, against `jax.jacfwd` of the full step.
 
 On a GPU the step Jacobians are 58 % of a batch plan (`batch_phase_breakdown.py`; one H100, batch
 32768). Variants, each vmapped over N steps and the batch, timed in the same process and

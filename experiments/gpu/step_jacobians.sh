@@ -1,5 +1,6 @@
-# Produces: the GPU columns of the step-Jacobian table: the RK4 step's A_k, B_k six ways (full
-#   step or split, forward or reverse mode, autodiff or closed-form boom-tip acceleration),
+# Produces: the GPU columns of the step-Jacobian table: the RK4 step's A_k, B_k seven ways (full
+#   step or split, forward or reverse mode, autodiff or closed-form boom-tip acceleration, and
+#   the structured Jacobians of discretization="rk4-structured"),
 #   N = 350, float32 at batch 8192 and 32768, float64 at 8192.
 # Script: experiments/step_jacobians.py
 # Result: $OUT/step_jacobians_${GPU}_f32.json, ..._f64.json -> experiments/results/gpu/
