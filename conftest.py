@@ -12,14 +12,20 @@ import tempfile
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# One persistent compilation cache (a folder in the temporary directory, kept between runs),
-# shared by the xdist workers, the docstring examples and the command lines and notebooks the
+# A persistent compilation cache (a folder in the temporary directory, kept between runs) for
+# each xdist worker, shared by its docstring examples and the command lines and notebooks its
 # tests start as subprocesses (they would otherwise compile the same planner again and again);
-# never the user's cache folder. Results do not depend on it: a cached program is the program.
+# never the user's cache folder. One folder a worker, not one for all: JAX writes an entry in
+# place, not atomically, so a worker could read another's half-written entry (a worker crashed
+# deserializing one). Results do not depend on it: a cached program is the program.
 # tests/test_cli.py tests the command line's own cache in a folder of its own.
 TEST_COMPILE_CACHE = os.environ.setdefault(
     "JAXDP_CACHE_DIR",
     os.path.join(tempfile.gettempdir(), f"jaxdp-test-compile-cache-{os.getuid()}"))
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
+if _WORKER:  # a worker inherits the controller's folder: its own beside it
+    TEST_COMPILE_CACHE = os.environ["JAXDP_CACHE_DIR"] = f"{TEST_COMPILE_CACHE}-{_WORKER}"
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = TEST_COMPILE_CACHE
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", TEST_COMPILE_CACHE)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
