@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
-from ..integrate import rk4_step
+from ..integrate import joint_stages, rk4_step
 from ..model import state
 from ..model.dynamics import dynamics, sway_forcing, sway_rhs
 from ..model.params import CraneParams
@@ -89,8 +89,8 @@ def step_jacobians(
     return jax.jacfwd(step, argnums=(0, 1))(x, u)
 
 
-# The joints and rates at the four RK4 stages of a step of dt under a held input u
-# (`jaxdp.integrate.joint_stages`): q_s = q + a_s dt qd + b_s dt^2 u, qd_s = qd + c_s dt u.
+# The tangents of the joints and rates at the four RK4 stages of a step of dt under a held
+# input u (`jaxdp.integrate.joint_stages`): q_s = q + a_s dt qd + b_s dt^2 u, qd_s = qd + c_s dt u.
 _STAGE_A = (0.0, 0.5, 0.5, 1.0)
 _STAGE_B = (0.0, 0.0, 0.25, 0.5)
 _STAGE_C = (0.0, 0.5, 0.5, 1.0)
@@ -110,10 +110,9 @@ def _structured_single_step(x, u, dt, params):
     partials = jax.jacrev(accelerations, argnums=(0, 1, 2, 3), has_aux=True)
     sway_s, S = sway, E_sway
     k_sum, dk_sum = jnp.zeros(4, dtype), jnp.zeros((4, 16), dtype)
+    qs, qds = joint_stages(q, qd, u, dt)  # the stage joints; their tangents below
     for i, weight in enumerate((1.0, 2.0, 2.0, 1.0)):
-        q_s = q + _STAGE_A[i] * dt * qd + _STAGE_B[i] * dt**2 * u
-        qd_s = qd + _STAGE_C[i] * dt * u
-        (G_sway, G_q, G_qd, G_u), a = partials(sway_s, q_s, qd_s, u)
+        (G_sway, G_q, G_qd, G_u), a = partials(sway_s, qs[i], qds[i], u)
         # the stage joints' tangents are constant: q_s, qd_s, u in the 16 columns
         D = G_sway @ S
         D = D.at[:, state.JOINTS].add(G_q)
