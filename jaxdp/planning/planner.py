@@ -55,11 +55,12 @@ from .lq import SOLVERS
 from .lq.gramian import solve_terminal_lq_fused
 from .nominal import quintic_inputs
 
-__all__ = ["METHODS", "EFFORTS", "SOLVERS", "PlannerConfig", "Plan", "plan", "plan_quintic",
-           "problem_cost"]
+__all__ = ["METHODS", "EFFORTS", "SOLVERS", "KERNELS", "PlannerConfig", "Plan", "plan",
+           "plan_quintic", "problem_cost"]
 
 METHODS = ("lnt", "lcsi", "iterated")
 EFFORTS = ("integral", "sum")
+KERNELS = ("xla", "pallas")
 _LINE_SEARCH = tuple(0.5**i for i in range(8))
 
 
@@ -94,6 +95,10 @@ class PlannerConfig(NamedTuple):
       fused: "gramian" only (sequential): form A_k, B_k inside the suffix-product scan
         (`jaxdp.planning.lq.gramian.solve_terminal_lq_fused`) instead of storing them: about 7 times
         less memory per case in the LQ pass, for large GPU batches.
+      kernel: "xla" (default) or "pallas": the whole LNT plan in one Pallas kernel
+        (`jaxdp.experimental.pallas_plan`; Triton on a GPU, the Pallas interpreter elsewhere;
+        not differentiable). Only for method="lnt" with the sequential Gramian solver, RK4
+        step Jacobians ("rk4" or "rk4-structured") and substeps=1; unroll is not used.
     """
 
     steps: int = 350
@@ -108,6 +113,7 @@ class PlannerConfig(NamedTuple):
     parallel: bool = False
     unroll: int = 1
     fused: bool = False
+    kernel: str = "xla"
 
     def validate(self) -> PlannerConfig:
         """Raise `SettingError` (a ValueError) naming the offending field; return self with
@@ -136,6 +142,10 @@ class PlannerConfig(NamedTuple):
                 "fused", "fused needs the Gramian solver (solver='gramian', parallel=False); "
                 f"method {config.method!r} with solver={config.solver!r}"
                 + (", parallel=True" if config.parallel else "") + " does not have it")
+        if v.choice("kernel", config.kernel, KERNELS) == "pallas":
+            from ..experimental.pallas_plan import check_kernel_config
+
+            check_kernel_config(config)
         return config
 
 
@@ -432,6 +442,10 @@ def _plan_of(m: Maneuver, params: CraneParams, h, ubar, model: models.PlanningMo
 
 
 def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
+    if config.kernel == "pallas":  # the fused LNT kernel
+        from ..experimental.pallas_plan import plan_pallas
+
+        return plan_pallas(m, params, config)
     h, ubar, model = _single_problem(m, params, config)
     return _plan_of(m, params, h, ubar, model, _optimize(model, ubar, h, config))
 
