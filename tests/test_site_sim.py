@@ -1,6 +1,7 @@
 """The work site in MuJoCo (`jaxdp.simulator.site_geometry`): its geoms against the Site and
 the equations' signed distances, contacts and clearance of executed plans, and a run where
-nothing touches equal to the run without the site (float64, C MuJoCo; MJX step by step)."""
+nothing touches equal to the run without the site (float64, C MuJoCo), MJX step by step
+through a contact and a short plan on the site in MJX equal to the C run."""
 
 import copy
 
@@ -244,3 +245,25 @@ def test_mjx_steps_the_contact_like_cpu_mujoco(quintic_run):
         ends.append(data.qpos.copy())
     assert np.abs(ends[0] - ends[1]).max() > 1e-2
     np.testing.assert_allclose(np.asarray(dx.qpos), ends[0], rtol=0, atol=1e-7)
+
+
+def test_a_plan_on_the_site_in_mjx_is_the_c_mujoco_run():
+    """simulate_on_site(sim="mjx") end to end: a short plan (300 physics steps) that brings the
+    payload toward stake_+y_2 without touching it, executed in MJX on the site model, equals
+    the C MuJoCo run: every state, the distance table of the replay and the residual sway."""
+    pytest.importorskip("mujoco.mjx")
+    site = default_site()
+    m = jaxdp.Maneuver(np.array([0.165, 0.887, -1.899, 0.71]),
+                       np.array([0.19, 0.876, -1.888, 0.741]), 0.25,
+                       np.array([0.02, 0.0, 0.05, 0.0]))
+    us, _ = jaxdp.plan_quintic(m, steps=25)
+    c = simulate_on_site(np.asarray(us), m, site, command="plain", hold=0.05)
+    j = simulate_on_site(np.asarray(us), m, site, command="plain", hold=0.05, sim="mjx")
+    assert c.x.shape == (301, 12) and c.report.collision_free and j.report.collision_free
+    assert c.report.nearest == ("payload", "stake_+y_2") and 0.0 < c.report.min_clearance_m < 0.1
+    np.testing.assert_allclose(j.t, c.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(j.x, c.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(j.report.distances, c.report.distances, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(j.report.residual_sway, c.report.residual_sway, rtol=0,
+                               atol=1e-9)
+    assert j.report.contact_steps == c.report.contact_steps == 0 and not j.report.diverged
