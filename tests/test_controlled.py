@@ -125,3 +125,13 @@ def test_the_command_predicts_the_sway_through_the_inputs_sent():
     for u in sent[2:]:
         z = rk4_step(z, u, dt, P)
     np.testing.assert_allclose(predicted_state(x, sent, 4, dt, P), z, atol=1e-15)
+
+
+def test_the_sensor_samples_at_the_tick_between_physics_steps():
+    # A physics step that does not divide the tick ends up to one step after it: the sample
+    # is the state at the tick itself, linear between the two steps around it.
+    from jaxdp.simulator.controlled import _at_tick
+
+    before, after = np.full((2, 12), 1.0), np.full((2, 12), 3.0)
+    np.testing.assert_allclose(_at_tick(before, after, 0.0500, 0.0505, 1e-3), 2.0)  # mid-step
+    np.testing.assert_allclose(_at_tick(before, after, 0.0505, 0.0505, 1e-3), 3.0)  # on a step

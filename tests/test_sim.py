@@ -90,3 +90,27 @@ def test_sampled_peak_reads_a_swing_between_samples():
     # Columns are separate signals; a signal that only falls keeps its first sample.
     cols = jnp.stack([jnp.linspace(1.0, 0.0, 50), jnp.sin(jnp.linspace(0.0, 3.0, 50))], axis=1)
     np.testing.assert_allclose(sampled_peak(cols), [1.0, 1.0], atol=1e-5)
+
+
+def test_hermite_joint_stages_are_the_cubic_through_both_samples():
+    # Any cubic joint motion is met exactly at every stage time (positions, rates,
+    # accelerations); under a constant acceleration the rates are `joint_stages`' (whose
+    # positions are RK4's stage predictions, not the motion's own).
+    from jaxdp.integrate import hermite_joint_stages, joint_stages
+
+    rng = np.random.default_rng(0)
+    c = rng.normal(size=(4, 4))  # q(t) = c0 + c1 t + c2 t^2 + c3 t^3 per joint
+    q = lambda t: c[0] + c[1] * t + c[2] * t**2 + c[3] * t**3
+    qd = lambda t: c[1] + 2 * c[2] * t + 3 * c[3] * t**2
+    qdd = lambda t: 2 * c[2] + 6 * c[3] * t
+    T, S = 1 / 60, 3
+    qs, qds, us = hermite_joint_stages(q(0.0), qd(0.0), q(T), qd(T), T, S)
+    tau = (np.arange(S)[:, None] + np.array([0.0, 0.5, 0.5, 1.0])) * T / S
+    for f, got in ((q, qs), (qd, qds), (qdd, us)):
+        np.testing.assert_allclose(got, f(tau[..., None]), rtol=1e-10, atol=1e-10)
+    a = rng.normal(size=4)
+    q1, qd1 = c[0] + c[1] * T + 0.5 * a * T**2, c[1] + a * T
+    qs, qds, us = hermite_joint_stages(c[0], c[1], q1, qd1, T, 1)
+    _, ref_qd = joint_stages(c[0], c[1], a, T)
+    np.testing.assert_allclose(qds[0], ref_qd, atol=1e-12)
+    np.testing.assert_allclose(us[0], np.broadcast_to(a, (4, 4)), atol=1e-9)

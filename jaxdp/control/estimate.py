@@ -34,11 +34,10 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
-from ..integrate import joint_stages, sway_rk4_step
+from ..integrate import sway_rk4_step
 from ..model import state
-from ..model.dynamics import sway_forcing
 from ..model.params import CraneParams
-from .loop import LoopGrid, Sensor
+from .loop import LoopGrid, Sensor, measured_forcing
 
 __all__ = ["EstimatorConfig", "PayloadEstimate", "PayloadEstimator", "payload_estimator",
            "estimate_payload"]
@@ -109,8 +108,9 @@ def payload_estimator(params: CraneParams, grid: LoopGrid, sensor: Sensor = Sens
       updated.
 
     The candidates are driven by the *measured* joints (the encoders): over each sample
-    interval the joints start at the last sample's and move with the constant acceleration
-    that takes their rates to this sample's, integrated in `grid.substeps` RK4 steps, so
+    interval the joints follow the cubic that meets the last sample's and this one's
+    positions and rates (`jaxdp.control.loop.measured_forcing`), integrated in
+    `grid.substeps` RK4 steps, so
     servo lag and any command the joints did not follow are what the sway is compared with.
     They share the crane's forcing of the sway (`jaxdp.model.dynamics.sway_forcing`); each
     integrates its own sway with its first and second derivatives in m (nested forward-mode
@@ -127,7 +127,6 @@ def payload_estimator(params: CraneParams, grid: LoopGrid, sensor: Sensor = Sens
                        max(sensor.noise_rate_deg_s * _DEG, floor)] * 2)
     prior_mean, prior_sd = 0.5 * (lo + hi), 0.5 * (hi - lo)
     reach = (hi / lo) ** (1.0 / (config.candidates - 1)) - 1.0  # one spacing, relative
-    interval = grid.substeps * grid.dt
 
     def candidate_step(s, ds, dds, forcing, m):  # the sway and its m-derivatives, one step
         step = lambda a, b: sway_rk4_step(a, forcing, grid.dt, params._replace(m=b))
@@ -144,20 +143,12 @@ def payload_estimator(params: CraneParams, grid: LoopGrid, sensor: Sensor = Sens
                                jnp.asarray(prior_mean, dtype))
 
     def move(est, sample):  # the candidates from the last sample's time to this one's
-        q, qd = est.last[state.JOINTS], est.last[state.JOINT_RATES]
-        u = (sample[state.JOINT_RATES] - qd) / interval
+        def body(sway, forcing_k):
+            return jax.vmap(candidate_step, in_axes=(0, 0, 0, None, 0))(
+                *sway, forcing_k, est.masses), None
 
-        def body(carry, _):
-            q, qd, (s, ds, dds) = carry
-            qs, qds = joint_stages(q, qd, u, grid.dt)
-            forcing = jax.vmap(sway_forcing, in_axes=(0, 0, None, None))(qs, qds, u, params)
-            s, ds, dds = jax.vmap(candidate_step, in_axes=(0, 0, 0, None, 0))(
-                s, ds, dds, forcing, est.masses)
-            q = q + grid.dt * qd + 0.5 * grid.dt**2 * u
-            return (q, qd + grid.dt * u, (s, ds, dds)), None
-
-        sway = jax.lax.scan(body, (q, qd, tuple(est.sway)), None, length=grid.substeps)[0][2]
-        return jnp.stack(sway)
+        forcing = measured_forcing(est.last, sample, grid, params)
+        return jnp.stack(jax.lax.scan(body, tuple(est.sway), forcing)[0])
 
     def observe(est, sample, i):
         use = i >= L

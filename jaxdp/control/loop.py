@@ -31,14 +31,15 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from .. import validation
-from ..integrate import rk4_step
+from ..integrate import hermite_joint_stages, rk4_step
 from ..metrics import HOLD_TIME
 from ..model import state
+from ..model.dynamics import sway_forcing
 from ..model.maneuvers import Maneuver, initial_state
 from ..model.params import CraneParams
 
 __all__ = ["Sensor", "Controller", "LoopGrid", "ClosedLoop", "loop_grid", "run_controller",
-           "plan_inputs_on_grid", "predict_forward"]
+           "plan_inputs_on_grid", "predict_forward", "measured_forcing"]
 
 _DEG = math.pi / 180.0
 
@@ -179,6 +180,19 @@ def predict_forward(sample: Float[Array, " 12"], applied: Float[Array, "L 4"], d
     if applied.shape[0] == 0:
         return sample
     return jax.lax.scan(lambda z, u: (rk4_step(z, u, dt, params), None), sample, applied)[0]
+
+
+def measured_forcing(last: Float[Array, " 12"], sample: Float[Array, " 12"], grid: LoopGrid,
+                     params: CraneParams) -> Float[Array, "substeps 4 8"]:
+    """The crane's forcing of the sway (`jaxdp.model.dynamics.sway_forcing`) at the RK4 stages
+    of the fine steps between two samples one tick apart, from the encoders: the joints
+    follow the cubic through both samples' positions and rates
+    (`jaxdp.integrate.hermite_joint_stages`), so a servo's lag is in it."""
+    q, qd, u = hermite_joint_stages(last[state.JOINTS], last[state.JOINT_RATES],
+                                    sample[state.JOINTS], sample[state.JOINT_RATES],
+                                    grid.substeps * grid.dt, grid.substeps)
+    per_stage = jax.vmap(sway_forcing, in_axes=(0, 0, 0, None))
+    return jax.vmap(per_stage, in_axes=(0, 0, 0, None))(q, qd, u, params)
 
 
 def run_controller(

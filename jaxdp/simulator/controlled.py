@@ -9,8 +9,9 @@ and servo gains) at the physics timestep (``sim="mujoco"``, the CPU); or, with `
 vmapped over the cases and cut into chunks (it agrees with C MuJoCo to round-off, tested). At
 tick i (t_i = i / rate):
 
-1. the sensor samples the MuJoCo state: th5, th6 and their rates with Gaussian noise, the
-   joints exactly; the controller gets the sample from `latency` ticks before;
+1. the sensor samples the MuJoCo state at the tick (linear between the two physics steps
+   around it): th5, th6 and their rates with Gaussian noise, the joints exactly; the
+   controller gets the sample from `latency` ticks before;
 2. the controller returns joint accelerations for the tick; integrated exactly (double
    integrators) from the command's own state they give the next 60 Hz command sample
    (q, qd)(t_{i+1}), which a machine controller would send (from tf on: its pose at rest);
@@ -206,7 +207,7 @@ def execute_controller(
         demand = np.stack([needs[b](x, np.zeros(4))
                            - gravity_load(own[b], x[state.JOINTS], scratch)[0]
                            for b, x in enumerate(x0)])
-    x_now = x0.copy()
+    x_now = x_phys = x0.copy()
     samples = [x_now + noise[:, 0]] * (L + 1)
     dt = tick_s / substeps
     sent = np.zeros((B, (L + 1) * substeps, 4))  # the inputs of the last L + 1 ticks
@@ -272,7 +273,10 @@ def execute_controller(
         if keep.any():
             recorded.append(x_steps[:, keep])
             rec_t.append(t_steps[keep])
-        x_now = x_steps[:, -1]
+        # the sensor samples at the tick, between the last two physics steps
+        before = x_steps[:, -2] if steps >= 2 else x_phys
+        x_now = _at_tick(before, x_steps[:, -1], t1, t_steps[-1], ts)
+        x_phys = x_steps[:, -1]
         q_c, qd_c, tau = q_next, qd_next, tau_next
         if aware:
             r, demand = offset_next, demand_next
@@ -294,6 +298,16 @@ def predicted_state(sample, applied, valid, dt, params: CraneParams):
     steps = jnp.where(jnp.arange(n) >= n - valid, dt, 0.0)
     return jax.lax.scan(lambda z, u_h: (rk4_step(z, u_h[0], u_h[1], params), None), sample,
                         (applied, steps))[0]
+
+
+def _at_tick(before, after, t_tick, t_after, ts):
+    """The state at the tick time t_tick, linear between the physics steps' states `before`
+    (at t_after - ts) and `after` (at t_after >= t_tick): what a sensor sampling at the tick
+    reads (a step's end falls up to a physics step after the tick unless the step divides it;
+    the encoder-driven observer and the payload estimator take the samples to be a tick
+    apart)."""
+    w = 1.0 - (t_after - t_tick) / ts
+    return before + w * (after - before)
 
 
 def _key_data(keys):
@@ -349,10 +363,9 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
         def tick(carry, inp):
             # Tick -1 is a prelude that only computes the first sample's loads (so that the
             # dynamics are traced once): the controller, the sensor and the physics wait.
-            (d, ctrl, buf, sent, q_c, qd_c, tau, r, demand, peak, bad) = carry
+            (d, x_now, ctrl, buf, sent, q_c, qd_c, tau, r, demand, peak, bad) = carry
             i, noise_i, first, last = inp
             prelude = i < 0
-            x_now = crane.to_x(d.qpos, d.qvel)
             buf = jnp.where(prelude, buf, jnp.concatenate([buf[1:], (x_now + noise_i)[None]]))
             sample = buf[0]  # what the controller has: the sample from L ticks before
             ctrl_next, u, info = controller.tick(ctrl, sample, jnp.maximum(i, 0))
@@ -394,7 +407,7 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
             start, end = q_c + r, q_next + r_next
 
             def physics(c, k):
-                d, peak, bad = c
+                d, before, peak, bad = c
                 step = first + k
                 a = (step * ts - t0) / tick_s
                 q_cmd = start + a * (end - start)
@@ -402,20 +415,24 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
                 u_servo = servo_ctrl(q_cmd, (end - start) / tick_s, ff, kp, kv)
                 d1 = crane.step(m, d, u_servo)
                 valid = step < last
+                before = jnp.where(valid, crane.to_x(d.qpos, d.qvel), before)
                 d = jax.tree_util.tree_map(lambda new, old: jnp.where(valid, new, old), d1, d)
                 x = crane.to_x(d.qpos, d.qvel)
                 late = valid & ((step + 1) * ts >= tf - 1e-9)
                 peak = jnp.where(late, jnp.maximum(peak, jnp.abs(state.sway_angles(x))), peak)
-                return (d, peak, bad | (valid & ~jnp.all(jnp.isfinite(x)))), None
+                return (d, before, peak, bad | (valid & ~jnp.all(jnp.isfinite(x)))), None
 
-            (d, peak, bad), _ = jax.lax.scan(physics, (d, peak, bad),
-                                             jnp.arange(per_tick, dtype=jnp.int32))
+            (d, before, peak, bad), _ = jax.lax.scan(physics, (d, x_now, peak, bad),
+                                                     jnp.arange(per_tick, dtype=jnp.int32))
             x_end = crane.to_x(d.qpos, d.qvel)
-            carry = (d, ctrl, buf, sent, q_next, qd_next, tau_next, r_next, demand_next, peak,
-                     bad)
+            # the sensor samples at the tick, between the last two physics steps
+            x_tick = jnp.where(prelude, x_end, _at_tick(before, x_end, (i + 1) * tick_s,
+                                                         last * ts, ts))
+            carry = (d, x_tick, ctrl, buf, sent, q_next, qd_next, tau_next, r_next, demand_next,
+                     peak, bad)
             return carry, (x_end, jnp.concatenate([q_next + r_next, qd_next]), info)
 
-        carry0 = (d0, controller.init(x0), jnp.broadcast_to(x0 + noise[0], (L + 1, 12)),
+        carry0 = (d0, x0, controller.init(x0), jnp.broadcast_to(x0 + noise[0], (L + 1, 12)),
                   jnp.zeros(((L + 1) * substeps, 4), dtype), q0, qd0, zero4, zero4, zero4,
                   jnp.zeros(2, dtype), jnp.array(False))
         inputs = (jnp.arange(-1, ticks, dtype=jnp.int32),
@@ -424,7 +441,7 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
                   jnp.asarray(np.concatenate([[0], bounds[1:]]), jnp.int32))
         carry, (xs, cmds, info) = jax.lax.scan(tick, carry0, inputs)
         xs, cmds, info = jax.tree_util.tree_map(lambda a: a[1:], (xs, cmds, info))
-        peak, bad = carry[9], carry[10]
+        peak, bad = carry[10], carry[11]
         xs = jnp.concatenate([x0[None], xs])
         cmds = jnp.concatenate([jnp.concatenate([q0, qd0])[None], cmds])
         return xs, cmds, peak, bad | ~jnp.all(jnp.isfinite(xs)), info
