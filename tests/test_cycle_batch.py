@@ -2,22 +2,28 @@
 `jaxdp sweep --cycles`: the draw is reproducible and on the site (picks on top of a pile, drops
 in the load space, checked against the Site's fields), each case is `plan_cycle`'s move, the
 constrained plan and the judgement compile once for the batch, a case out of reach is a
-recorded failure while the others are planned, the command's files and JSON agree with the
-library, and bad flags exit 2 naming the flag."""
+recorded failure while the others are planned, a batch interrupted in either stage resumes
+from its chunks to the batch never interrupted, damaged or foreign chunk files are named and
+computed again, the MuJoCo evaluation is simulate_on_site of each plan, the command's files
+and JSON agree with the library, an interrupted command resumes to the same table, other
+settings on its folder and bad flags exit 2 naming them."""
 
 import csv
 import json
+import os
 
 import numpy as np
 import pytest
 
 import jaxdp
-from jaxdp import cli
+from jaxdp import batching, cli, validation
+from jaxdp.cli import sweep_cycles as SC
 from jaxdp.cycle import batch as CB
 from jaxdp.cycle import move as CM
 from jaxdp.cycle import site as S
 from jaxdp.cycle.path import DEFAULT_MARGIN
 from jaxdp.planning import constrained as PC
+from jaxdp.simulator import simulate_on_site
 
 P = jaxdp.CraneParams()
 SITE = S.default_site()
@@ -112,14 +118,35 @@ def test_a_case_out_of_reach_is_recorded_and_the_others_planned(planned):
     assert sum(s["failure_reasons"].values()) == s["failures"]
 
 
-def test_the_command_writes_its_files_and_agrees_with_the_library(tmp_path, capsys):
-    out = tmp_path / "cycles"
-    rc = cli.main(["sweep", "--cycles", "2", "--seed", str(SEED), "--steps", str(N), "--out",
-                   str(out), "--json", str(tmp_path / "s.json"), "--no-progress", "--quiet"])
-    assert rc == 0
-    s = json.loads((tmp_path / "s.json").read_text())
+#: A --cycles sweep of two cases, one a chunk, executed in MuJoCo (the plain command).
+COMMAND = ["sweep", "--cycles", "2", "--seed", str(SEED), "--steps", str(N), "--chunk-size",
+           "1", "--evaluate", "mujoco", "--command", "plain", "--no-progress", "--quiet"]
+
+#: cycles.csv's columns that are no wall time.
+KEPT_COLUMNS = [c for c in SC.COLUMNS + SC.SIM_COLUMNS if not c.endswith("seconds")]
+
+
+@pytest.fixture(scope="module")
+def command_run(tmp_path_factory):
+    """The sweep's folder and its JSON summary."""
+    out = tmp_path_factory.mktemp("sweep") / "cycles"
+    js = out.parent / "s.json"
+    assert cli.main(COMMAND + ["--out", str(out), "--json", str(js)]) == 0
+    return out, json.loads(js.read_text())
+
+
+def _table(out):
+    with open(out / "cycles.csv") as f:
+        return [{k: r[k] for k in KEPT_COLUMNS} for r in csv.DictReader(f)]
+
+
+def test_the_command_writes_its_files_and_agrees_with_the_library(command_run, capsys):
+    out, s = command_run
     assert json.loads((out / "summary.json").read_text()) == s
     assert s["command"] == "sweep" and s["kind"] == "cycles" and s["n"] == 2
+    assert s["settings"]["evaluate"] == "mujoco" and s["settings"]["command"] == "plain"
+    assert s["chunks"] == {"size": 1, "count": 2, "kept_paths": 0, "kept_plans": 0,
+                           "rejected": []}
     lib = CB.plan_cycles(CB.random_cycles(2, SEED, SITE), SITE, P, steps=N,
                          path_config=jaxdp.cycle.PathConfig(seed=SEED))
     assert s["ok"] == lib.summary["ok"] and s["failure_reasons"] == lib.summary["failure_reasons"]
@@ -129,9 +156,52 @@ def test_the_command_writes_its_files_and_agrees_with_the_library(tmp_path, caps
     with np.load(out / "cycles.npz") as z:
         np.testing.assert_allclose(z["tf"], lib.tf, rtol=1e-12)
         np.testing.assert_array_equal(z["pick"], lib.cases.pick)
+        sim = {k: z[k] for k in z.files if k.startswith("sim_")}
     rows = list(csv.DictReader(open(out / "cycles.csv")))
     assert len(rows) == 2 and float(rows[1]["tf_s"]) == pytest.approx(lib.tf[1])
+    assert tuple(rows[0]) == SC.COLUMNS + SC.SIM_COLUMNS
+    assert s["sim_evaluated"] == int(sim["sim_evaluated"].sum()) == 2
+    assert s["sim_collision_free"] == int(sim["sim_collision_free"].sum())
+    for i, r in enumerate(rows):
+        assert int(r["sim_contact_steps"]) == sim["sim_contact_steps"][i]
+        assert float(r["sim_min_clearance_m"]) == sim["sim_min_clearance_m"][i]
+        assert float(r["sim_residual_sway_deg"]) == sim["sim_residual_sway_deg"][i]
+    assert s["sim_residual_sway_deg"]["worst"] == sim["sim_residual_sway_deg"].max()
     assert capsys.readouterr().out == ""
+
+
+def test_the_command_resumes_an_interrupted_sweep_and_refuses_other_settings(
+        command_run, tmp_path, capsys, monkeypatch):
+    """Interrupted in its second chunk's plan (exit 130, the first chunk kept), the same
+    command resumes to the table of the sweep never interrupted; a rerun on a finished folder
+    reads everything back; other settings on it are refused, exit 2."""
+    done, s = command_run
+    out = tmp_path / "cycles"
+    plans = CB._plans
+
+    def interrupted(cases, routes, index, *a):
+        if index.start == 1:
+            raise KeyboardInterrupt
+        return plans(cases, routes, index, *a)
+
+    monkeypatch.setattr(CB, "_plans", interrupted)
+    assert cli.main(COMMAND + ["--out", str(out)]) == 130
+    assert "interrupted: the chunks finished are kept in" in capsys.readouterr().err
+    monkeypatch.setattr(CB, "_plans", plans)
+    assert os.listdir(out / SC.CHUNK_FOLDER / "plans") == ["chunk_000000.npz"]
+    js = tmp_path / "r.json"
+    assert cli.main(COMMAND + ["--out", str(out), "--json", str(js)]) == 0
+    r = json.loads(js.read_text())
+    assert r["chunks"]["kept_paths"] == 2 and r["chunks"]["kept_plans"] == 1
+    assert _table(out) == _table(done)
+    assert cli.main(COMMAND + ["--out", str(done), "--json", str(js)]) == 0
+    assert json.loads(js.read_text())["chunks"]["kept_plans"] == 2
+    assert _table(done) == _table(out)
+    capsys.readouterr()
+    other = [a if a != str(N) else str(N + 1) for a in COMMAND]
+    assert cli.main(other + ["--out", str(done)]) == 2
+    err = capsys.readouterr().err
+    assert f"{done / SC.CHUNK_FOLDER} holds a sweep with other settings (steps differ" in err
 
 
 @pytest.mark.parametrize("argv, flag", [
@@ -142,6 +212,10 @@ def test_the_command_writes_its_files_and_agrees_with_the_library(tmp_path, caps
     (["--cycles", "2", "--method", "lnt"], "--method"),
     (["--cycles", "2", "--tf-range", "3", "6"], "--tf-range"),  # its default, still refused
     (["--n", "2", "--site", "x.json"], "--site"),
+    (["--cycles", "2", "--evaluate", "mjx"], "--evaluate"),
+    (["--cycles", "2", "--command", "plain"], "--command"),
+    (["--cycles", "2", "--chunk-size", "auto"], "--chunk-size"),
+    (["--cycles", "2", "--chunk-size", "0"], "--chunk-size"),
     (["--cycles", "2", "--site", "/nonexistent/site.json"], "--site"),
 ])
 def test_bad_flags_exit_2_naming_the_flag(argv, flag, tmp_path, capsys):
@@ -154,3 +228,109 @@ def test_bad_flags_exit_2_naming_the_flag(argv, flag, tmp_path, capsys):
 def test_cycles_and_n_are_exclusive(capsys):
     assert cli.main(["sweep", "--cycles", "2", "--n", "2"]) == 2
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+#: The per-case results a resumed batch must reproduce exactly (all but the wall times).
+RESULTS = ("ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
+           "residual_sway_deg", "reason", "detail")
+
+
+def _stop_at(case):
+    """A progress callback that interrupts the batch when it reports case `case` of the
+    paths' and plans' 2 n cases (1-based), as Ctrl-C would."""
+
+    def tell(done, total, text):
+        if done == case:
+            raise KeyboardInterrupt
+
+    return tell
+
+
+def test_an_interrupted_batch_resumes_to_the_uninterrupted_one(cases, planned, tmp_path):
+    """Killed in the paths' stage, then in the plans' stage, then run to the end on the same
+    folder, one case a chunk: the batch of one chunk without a folder, exactly, and the
+    chunks written before each interruption read back, not computed again; the judgement
+    keeps its one compiled check (the longest tf of every case's path)."""
+    full, _ = planned
+    folder = tmp_path / "chunks"
+    kw = dict(steps=N, chunk_size=1, folder=folder)
+    with pytest.raises(KeyboardInterrupt):  # during the third case's path
+        CB.plan_cycles(cases, SITE, P, progress=_stop_at(3), **kw)
+    assert sorted(os.listdir(folder / "paths")) == ["chunk_000000.npz", "chunk_000001.npz"]
+    with pytest.raises(KeyboardInterrupt):  # during the third case's plan
+        CB.plan_cycles(cases, SITE, P, progress=_stop_at(6), **kw)
+    assert len(os.listdir(folder / "plans")) == 2
+    judged = CM._judge_jit._cache_size()
+    seen = []
+    batch = CB.plan_cycles(cases, SITE, P, progress=lambda d, t, text: seen.append(d), **kw)
+    assert seen == [6]  # only the last plan computed
+    assert CM._judge_jit._cache_size() == judged
+    chunks = batch.summary.pop("chunks")
+    assert chunks == {"size": 1, "count": 3, "kept_paths": 3, "kept_plans": 2, "rejected": []}
+    for name in RESULTS:
+        np.testing.assert_array_equal(getattr(batch, name), getattr(full, name), err_msg=name)
+    np.testing.assert_array_equal(batch.cases.pick, full.cases.pick)
+    for key in ("n", "ok", "failure_reasons", "all_tf_s", "all_min_clearance_m",
+                "all_residual_sway_deg"):
+        assert batch.summary[key] == full.summary[key], key
+
+
+def test_damaged_or_foreign_chunks_are_named_and_computed_again(cases, planned, tmp_path,
+                                                                 capsys):
+    """A chunk file cut short and one written by a run of other settings are named in a
+    warning, not used, and computed again to the same batch; bad settings are refused by
+    name."""
+    full, _ = planned
+    folder = tmp_path / "chunks"
+    kw = dict(steps=N, chunk_size=2, folder=folder)
+    CB.plan_cycles(cases, SITE, P, **kw)
+    plans = folder / "plans"
+    damaged = plans / "chunk_000000.npz"
+    damaged.write_bytes(damaged.read_bytes()[:200])
+    other = batching.ChunkStore(str(plans), run_id="0123456789abcdef")
+    other.write(1, 2, 3, {k: np.asarray(getattr(full, k))[2:] for k in RESULTS})
+    capsys.readouterr()
+    batch = CB.plan_cycles(cases, SITE, P, **kw)
+    err = capsys.readouterr().err
+    assert f"{damaged}: unreadable" in err
+    assert f"{plans / 'chunk_000001.npz'}: belongs to another run" in err
+    assert batch.summary["chunks"]["rejected"] == ["plans/chunk_000000.npz",
+                                                   "plans/chunk_000001.npz"]
+    assert batch.summary["chunks"]["kept_paths"] == 2
+    for name in RESULTS:
+        np.testing.assert_array_equal(getattr(batch, name), getattr(full, name), err_msg=name)
+    with pytest.raises(validation.SettingError, match="chunk_size"):
+        CB.plan_cycles(cases, SITE, P, steps=N, chunk_size=0)
+    with pytest.raises(validation.SettingError, match="evaluate"):
+        CB.plan_cycles(cases, SITE, P, steps=N, evaluate="mjx")
+
+
+def test_the_mujoco_evaluation_is_simulate_on_site_of_each_plan(cases, planned):
+    """evaluate="mujoco": case 0's columns are simulate_on_site's report of case 0's plan
+    (plan_cycle with the batch's check, then simulate_on_site called directly); the case out
+    of reach is not run; the summary counts and ranks the runs."""
+    full, _ = planned
+    batch = CB.plan_cycles(cases, SITE, P, steps=N, evaluate="mujoco", command="plain")
+    for name in RESULTS:  # the plans are those of the batch without the simulator
+        np.testing.assert_array_equal(getattr(batch, name), getattr(full, name), err_msg=name)
+    sim = batch.simulation
+    check = jaxdp.Check.with_step(1e-3, float(np.nanmax(batch.tf)), N)
+    move = CM.plan_cycle(SITE, cases.pick[0], cases.drop[0], P, steps=N, check=check)
+    report = simulate_on_site(np.asarray(move.constrained.plan.us), move.maneuver, SITE, P,
+                              command="plain").report
+    assert sim.evaluated[0] and sim.contact_steps[0] == report.contact_steps
+    assert sim.collision_free[0] == report.collision_free
+    assert sim.diverged[0] == report.diverged and sim.nearest[0] == "/".join(report.nearest)
+    assert sim.min_clearance_m[0] == pytest.approx(report.min_clearance_m, rel=0, abs=1e-12)
+    assert sim.residual_sway_deg[0] == pytest.approx(
+        np.degrees(report.residual_sway).max(), rel=1e-12)
+    assert not sim.evaluated[1] and sim.contact_steps[1] == -1
+    assert np.isnan(sim.min_clearance_m[1]) and sim.nearest[1] == ""
+    s = batch.summary
+    ran = sim.evaluated
+    assert s["sim_evaluated"] == 2 and s["sim_collision_free"] == int(sim.collision_free.sum())
+    assert s["sim_min_clearance_m"]["worst"] == pytest.approx(sim.min_clearance_m[ran].min())
+    assert s["sim_residual_sway_deg"]["worst"] == pytest.approx(
+        sim.residual_sway_deg[ran].max())
+    assert s["sim_residual_sway_deg"]["p50"] == pytest.approx(
+        np.median(sim.residual_sway_deg[ran]))

@@ -238,7 +238,7 @@ OUTPUTS = {
     "tf-search": ("results.npz", "search_progress.png", "tf_min_vs_distance.png",
                   "summary.json"),
     "cycle": ("cycle.npz", "cycle.csv", "cycle_3d.png", "summary.json"),
-    "sweep-cycles": ("cycles.npz", "cycles.csv", "summary.json"),
+    "sweep-cycles": ("cycle_chunks", "cycles.npz", "cycles.csv", "summary.json"),
 }
 
 #: The files only one command writes, the first it writes: they tell whose a folder is.
@@ -248,7 +248,7 @@ _MARKS = {
     "sweep": ("meta.json", "chunks"),
     "tf-search": ("search_progress.png", "tf_min_vs_distance.png"),
     "cycle": ("cycle.npz", "cycle.csv", "cycle_3d.png"),
-    "sweep-cycles": ("cycles.npz", "cycles.csv"),
+    "sweep-cycles": ("cycle_chunks", "cycles.npz", "cycles.csv"),
 }
 
 

@@ -10,7 +10,7 @@ import sys
 
 from . import args as cli_args
 from .report import EXIT_USAGE, emit, error, files_line, notice
-from .sweep_cycles import CYCLE_ONLY, MANEUVER_ONLY, check_flags, run_cycles
+from .sweep_cycles import CYCLE_ONLY, MANEUVER_ONLY, SIZED_BY_KIND, check_flags, run_cycles
 
 #: The exit codes of a sweep interrupted by Ctrl-C (SIGINT) or terminated (SIGTERM, as `kill`,
 #: `timeout` and batch schedulers stop a job): 128 + the signal, as shells report them.
@@ -41,7 +41,7 @@ def _terminate_as_interrupt():
     finally:
         signal.signal(signal.SIGTERM, previous)
 
-__all__ = ["add_parser", "run", "format_sweep_table", "settings_from_args"]
+__all__ = ["add_parser", "run", "run_resumable", "format_sweep_table", "settings_from_args"]
 
 EPILOG = """\
 output, in --out DIR (rerun the same command on it to resume an interrupted sweep):
@@ -51,6 +51,11 @@ output, in --out DIR (rerun the same command on it to resume an interrupted swee
                    (residual_sway, quintic_residual_sway, ratio, status, ...)
   summary.json     the summary (also --json FILE)
   histograms.png   distribution of the residual-sway ratios
+with --cycles (resumable the same way):
+  cycle_chunks/    meta.json (the settings), paths/ and plans/ (a chunk file each)
+  cycles.csv       one row per case (with --evaluate mujoco also the sim_* columns)
+  cycles.npz       the same arrays, with each failure's detail
+  summary.json     the summary (also --json FILE)
 
 A case is ok when its plan is finite, within the actuator limits, reaches the
 goal (1e-3 rad or m) and leaves at most --tolerance-deg of residual sway on the
@@ -102,8 +107,9 @@ def add_parser(sub) -> None:
     which.add_argument("--cycles", type=int, metavar="N",
                        help="sweep N random work-cycle moves instead (jaxdp.cycle.random_cycles: "
                        "a pick on a log pile, a drop in the load space; jaxdp.cycle.plan_cycles), "
-                       ">= 1; with --site, --clearance, --payload-range, --steps, --seed and the "
-                       "output flags only")
+                       ">= 1, in chunks of --chunk-size cases (default 8), resumable; with --site, "
+                       "--clearance, --payload-range, --steps, --seed, --evaluate mujoco, "
+                       "--command and the output flags only")
     w.add_argument("--seed", type=int, default=0,
                    help="scenario seed (default 0); with --cycles also the paths' seed")
     w.add_argument("--method", default=defaults.method, choices=METHODS,
@@ -119,7 +125,8 @@ def add_parser(sub) -> None:
     w.add_argument("--chunk-size", type=cli_args.chunk_size_arg, default=1024,
                    help="cases per compiled call, or 'auto': sized to the devices' free memory "
                    "(one extra compilation above 256 cases a device) (default 1024; rounded up "
-                   "to a multiple of the device count)")
+                   "to a multiple of the device count); with --cycles the cases a chunk file "
+                   "holds (default 8)")
     w.add_argument("--tf-range", type=float, nargs=2, default=(3.0, 6.0), metavar=("LO", "HI"),
                    help="maneuver time range [s] (default 3 6)")
     w.add_argument("--sway-deg", type=float, default=20.0,
@@ -141,13 +148,16 @@ def add_parser(sub) -> None:
                    "on random maneuvers")
     w.add_argument("--evaluate", default=None, choices=SIMULATORS,
                    help="also execute each plan and its quintic in the simulator on 60 Hz servo "
-                   "commands: mjx (GPU) or mujoco (C, CPU)")
+                   "commands: mjx (GPU) or mujoco (C, CPU); with --cycles, mujoco only: each "
+                   "move on the site as collision geometry (contacts, MuJoCo's least clearance "
+                   "and residual sway, the sim_* columns of cycles.csv)")
     w.add_argument("--command", default=None, choices=COMMANDS,
                    help="with --evaluate: the 60 Hz command (default plain: the planned "
                    "positions and rates, vectorized; servo-aware: corrected for the servos' lag, "
                    "about 1 s of CPU work per plan; with --hinge physical, A, B and C at their "
                    "minimum tf leave 0.007-0.023 deg with it against 0.29-0.60 deg plain); with "
-                   "--controller servo-aware (default, corrected online) or plain")
+                   "--controller servo-aware (default, corrected online) or plain; with --cycles "
+                   "default servo-aware")
     w.add_argument("--plan-payload", type=float, default=None, metavar="KG",
                    help="plan every case for this payload [kg], > 0; the case's drawn payload "
                    "(--payload) is then the actual one, unknown to the plan (default: each case "
@@ -184,7 +194,7 @@ def add_parser(sub) -> None:
                    help="also write the summary JSON to FILE ('-' = stdout)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument("--quiet", action="store_true", help="print no summary table")
-    _record_given(w, MANEUVER_ONLY + CYCLE_ONLY)
+    _record_given(w, MANEUVER_ONLY + CYCLE_ONLY + SIZED_BY_KIND)
     w.set_defaults(func=run, given_flags=())
 
 
@@ -229,7 +239,7 @@ def settings_from_args(args):
 
 
 def run(args) -> int:
-    from ..fleet.sweep import SweepMismatch, run_sweep
+    from ..fleet.sweep import run_sweep
 
     if args.cycles is not None:
         return run_cycles(args)
@@ -243,18 +253,29 @@ def run(args) -> int:
     log = lambda *a: print(*a, file=sys.stderr)
     notice(args, f"jaxdp sweep: {settings.scenarios.n} maneuvers, {settings.planner.method}, "
            f"N = {settings.planner.steps}: compiling the planner on the first chunk")
+    summary, code = run_resumable(
+        lambda: run_sweep(settings, out, progress=not args.no_progress, log=log), out)
+    return code if code is not None else emit(args, summary, format_sweep_table)
+
+
+def run_resumable(work, out: str):
+    """work() with SIGTERM raised as Ctrl-C is: (its result, None), or (None, the exit code)
+    where the folder holds another sweep (`jaxdp.fleet.SweepMismatch`: 2, its message
+    printed) or the sweep was interrupted (130) or terminated (143), its finished chunks kept
+    in `out`."""
+    from ..fleet.sweep import SweepMismatch
+
     try:
         with _terminate_as_interrupt():
-            summary = run_sweep(settings, out, progress=not args.no_progress, log=log)
+            return work(), None
     except SweepMismatch as e:
         error(str(e))
-        return EXIT_USAGE
+        return None, EXIT_USAGE
     except KeyboardInterrupt as e:
         how = "terminated" if isinstance(e, _Terminated) else "interrupted"
         error(f"{how}: the chunks finished are kept in {out}; run the same command again to "
               "resume")
-        return EXIT_TERMINATED if isinstance(e, _Terminated) else EXIT_INTERRUPTED
-    return emit(args, summary, format_sweep_table)
+        return None, EXIT_TERMINATED if isinstance(e, _Terminated) else EXIT_INTERRUPTED
 
 
 def format_sweep_table(s: dict) -> str:

@@ -23,29 +23,51 @@ RK4 substeps follow tf / N, so the batch judges every case with the check of its
 tf would compile it again for nearly every case. A case whose pick or drop is out of reach or
 not clear of the site, or that has no path, is recorded as failed with its reason; the others
 go on.
+
+Chunks and resuming. Both stages run chunk by chunk on the batching engine
+(`jaxdp.batching.map_chunks`, host work on each chunk's cases). The paths' stage comes first
+for every case, since the check needs the batch's longest tf; it records each case's poses
+and path exactly (JSON, floats by repr), so that the plans' stage times the path again
+(NumPy) and never plans a path twice. With a folder each finished chunk of each stage is kept
+in a `jaxdp.batching.ChunkStore` (``paths/``, ``plans/``) under the run's identity (a hash of
+the cases, the site, the crane, the settings and the chunking): a run interrupted anywhere
+and started again with the same arguments reads the valid chunks back and computes the rest,
+giving the same batch as a run never interrupted, whatever the chunk size.
+
+The execution (``evaluate="mujoco"``). Each finite plan is executed on the site in C MuJoCo,
+as `jaxdp.simulator.simulate_on_site` executes one: the 60 Hz command (servo-aware by default)
+computed on the machine without the site, the servos, the site's obstacles as collision
+geometry and the crane's bodies as spheres of the path's radii, then 6 s of free swing after
+the drop. The report's contacts, least clearance over every 1 ms physics step and residual
+sway after tf become `CycleSimulation`. Each move runs alone, with its own duration: in MJX
+every duration would compile again.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
+import jax
 import numpy as np
 from jaxtyping import Float
 
-from .. import validation
+from .. import batching, validation
 from ..limits import ACTUATORS, CONSTRAINT_NAMES, RESIDUAL_SWAY, SWAY, TERMINAL, SafetyBounds
 from ..metrics import Check
 from ..model.params import CraneParams
 from ..planning.constrained import ALConfig
 from .move import CycleMove, _plan_route, _point, _route, _settings
-from .path import NoPathError, PathConfig
+from .path import NoPathError, Path, PathConfig, time_parameterize
 from .site import BodyRadii, Site, validate_site
 
-__all__ = ["PICK_HEIGHT", "DROP_HEIGHT", "LOAD_FILL", "FAILURE_REASONS", "CycleCases",
-           "CycleBatch", "random_cycles", "plan_cycles", "summarize_cycles"]
+__all__ = ["PICK_HEIGHT", "DROP_HEIGHT", "LOAD_FILL", "FAILURE_REASONS", "SIMULATORS", "STAGES",
+           "CycleCases", "CycleSimulation", "CycleBatch", "random_cycles", "plan_cycles",
+           "summarize_cycles"]
 
 #: The payload's centre above the top of the pile at a pick [m]: clear of it by the
 #: payload's radius (0.45 m) and the path's default margin (0.2 m), with 5 cm to spare.
@@ -73,6 +95,13 @@ FAILURE_REASONS = (
 )
 
 
+#: The simulators `plan_cycles` executes its moves in (each move alone, with its own duration).
+SIMULATORS = ("mujoco",)
+
+#: The stages of `plan_cycles`, in order, and the folders of their chunks.
+STAGES = ("paths", "plans")
+
+
 class CycleCases(NamedTuple):
     """Pick and drop points of n moves, the payload's centre in F_0 [m].
 
@@ -83,6 +112,35 @@ class CycleCases(NamedTuple):
 
     pick: Float[np.ndarray, "n 3"]
     drop: Float[np.ndarray, "n 3"]
+
+
+class CycleSimulation(NamedTuple):
+    """Each case's plan executed on the site in C MuJoCo (`plan_cycles` with
+    ``evaluate="mujoco"``: `jaxdp.simulator.simulate_on_site` of the plan's held inputs, its
+    60 Hz command and the servos, the site as collision geometry), one entry per case. A case
+    without a finite plan is not run: False, -1, NaN or "" there.
+
+    Attributes:
+      evaluated: the case's plan was executed, shape (n,).
+      contact_steps: physics steps with a crane-site contact (`SiteReport.contact_steps`), (n,).
+      collision_free: no contact, no overlap, not diverged (`SiteReport.collision_free`), (n,).
+      min_clearance_m: the least distance of any crane sphere to any obstacle over every
+        physics step, from MuJoCo's geometry [m], (n,).
+      nearest: that pair as ``"body/obstacle"``, (n,) of str.
+      residual_sway_deg: max |th5|, |th6| over the simulated t >= tf (the 6 s after the drop)
+        [deg], (n,).
+      diverged: MuJoCo reset the run or a state is not finite, (n,).
+      seconds: the execution's wall time, command and replay included [s], (n,).
+    """
+
+    evaluated: np.ndarray
+    contact_steps: np.ndarray
+    collision_free: np.ndarray
+    min_clearance_m: np.ndarray
+    nearest: np.ndarray
+    residual_sway_deg: np.ndarray
+    diverged: np.ndarray
+    seconds: np.ndarray
 
 
 class CycleBatch(NamedTuple):
@@ -102,6 +160,7 @@ class CycleBatch(NamedTuple):
       detail: the whole account of why not (the error's message or `CycleMove.reasons`), "" when
         ok, shape (n,) of str.
       summary: `summarize_cycles` of the batch (a dict).
+      simulation: the plans executed in MuJoCo (`CycleSimulation`), None without ``evaluate``.
     """
 
     cases: CycleCases
@@ -118,6 +177,7 @@ class CycleBatch(NamedTuple):
     reason: np.ndarray
     detail: np.ndarray
     summary: dict
+    simulation: CycleSimulation | None = None
 
 
 def random_cycles(n: int, seed: int, site: Site, params: CraneParams = CraneParams(),
@@ -217,10 +277,17 @@ def plan_cycles(
     path_config: PathConfig = PathConfig(),
     al: ALConfig = ALConfig(),
     bounds: SafetyBounds = SafetyBounds(),
+    evaluate: str | None = None,
+    command: str = "servo-aware",
+    chunk_size: int | None = None,
+    folder: str | None = None,
     progress: Callable[[int, int, str], None] | None = None,
+    progress_bar: bool = False,
 ) -> CycleBatch:
     """Plan every case of `cases` as `plan_cycle` plans one (the module's text: the host's
-    stage for every case, then the constrained plans, one compiled program for the batch).
+    stage for every case, then the constrained plans, one compiled program for the batch),
+    chunk by chunk, optionally kept in `folder` and resumed from it, and optionally executed
+    in MuJoCo.
 
     The settings are `plan_cycle`'s, the same for every case, checked before any work. A case
     that fails (a point out of reach or not clear, no path) is recorded with its reason; the
@@ -230,13 +297,29 @@ def plan_cycles(
       cases: the pick and drop points (`CycleCases`, (n, 3) each).
       site, params, payload_range, payload_samples: as `plan_cycle`'s.
       clearance, steps, tf, path_config, al, bounds: as `plan_cycle`'s.
-      progress: called as progress(done, total, text) after each case of each stage (total =
-        2 n: n routes, then n plans; None: silent).
+      evaluate: "mujoco": execute each finite plan on the site in C MuJoCo
+        (`jaxdp.simulator.simulate_on_site` on `params`, the path's body radii, a 6 s hold
+        after tf; `CycleBatch.simulation`); None (default): not.
+      command: with `evaluate`, the 60 Hz command (`jaxdp.simulator.COMMANDS`; default
+        "servo-aware").
+      chunk_size: cases a chunk, >= 1 (None: the whole batch in one chunk).
+      folder: keep each finished chunk in this folder (``paths/`` and ``plans/``, one
+        `jaxdp.batching.ChunkStore` a stage, each file written whole or not at all and
+        recording the run's identity: the cases, the site, the crane, every setting and the
+        chunking); the valid chunks already there are read instead of computed, so that a run
+        interrupted at any point and called again with the same arguments resumes and gives
+        the same batch. A chunk file that is damaged or another run's is named in a warning
+        and computed again. None (default): nothing is written.
+      progress: called as progress(done, total, text) after each case computed in each stage
+        (total = 2 n: n routes, then n plans; None: silent).
+      progress_bar: a progress bar over each stage's chunks on stderr
+        (`jaxdp.batching.progress_bar`).
 
     Returns:
-      `CycleBatch`: per-case arrays and the summary. Case i equals ``plan_cycle(site,
-      cases.pick[i], cases.drop[i], ..., check=Check.with_step(1e-3, max(tf), steps))``,
-      tf over the cases with a route.
+      `CycleBatch`: per-case arrays and the summary (with `folder`, its ``chunks`` entry says
+      how many chunks of each stage were read back). Case i equals ``plan_cycle(site,
+      cases.pick[i], cases.drop[i], ..., check=Check.with_step(1e-3, max(tf), steps))``, tf
+      over the cases with a route, whatever the chunking.
 
     Examples:
       >>> from jaxdp.cycle import default_site, plan_cycles, random_cycles
@@ -248,54 +331,199 @@ def plan_cycles(
     cases = _cases(cases)
     s = _settings(site, params, payload_range, payload_samples, clearance, steps, tf,
                   path_config, al, bounds, None)
-    tell = progress or (lambda done, total, text: None)
     n = len(cases.pick)
-    quiet = lambda text: None
-    reason, detail = np.full(n, "", dtype=object), np.full(n, "", dtype=object)
-    routes, began = [None] * n, np.zeros(n)
-    path_seconds, seconds = np.full(n, math.nan), np.full(n, math.nan)
-    for i in range(n):
-        began[i] = time.perf_counter()
+    if evaluate is not None:
+        from ..simulator.feedforward import COMMANDS
+
+        validation.choice("evaluate", evaluate, SIMULATORS)
+        validation.choice("command", command, COMMANDS)
+    chunk = n if chunk_size is None else validation.integer("chunk_size", chunk_size, 1)
+    if folder is not None:
+        folder = os.fspath(folder)
+    tell = progress or (lambda done, total, text: None)
+    run_id = _fingerprint(_RECORD, cases, site, params, s, evaluate,
+                         None if evaluate is None else command, chunk)
+    plan = batching.chunking(n, chunk)
+    stores = {stage: None if folder is None else batching.ChunkStore(
+        os.path.join(folder, stage), run_id=run_id) for stage in STAGES}
+    kept = {stage: 0 if store is None else len(store.scan(plan))
+            for stage, store in stores.items()}
+
+    def chunked(work, stage):
+        return batching.map_chunks(
+            lambda index: index, np.arange(n), chunk_size=chunk,
+            devices=jax.local_devices()[:1], progress=progress_bar, desc=f"cycles: {stage}",
+            finish=lambda lo, hi, _: work(lo, hi), store=stores[stage])
+
+    def route(lo, hi):
+        return _routes(cases, range(lo, hi), site, params, s, lambda i, text: tell(
+            i + 1, 2 * n, text))
+
+    routes = chunked(route, "paths")
+    tfs = routes["tf"][np.isfinite(routes["tf"])]
+    check = Check.with_step(1e-3, float(tfs.max()), s.steps) if tfs.size else None
+    simulate = None
+    if evaluate is not None:
+        from ..simulator.servo import servo_model
+        from ..simulator.site_geometry import site_model
+
+        simulate = (command, site_model(site, params, s.path_config.radii), servo_model(params))
+
+    def plan_chunk(lo, hi):
+        return _plans(cases, routes, range(lo, hi), site, params, s, check, simulate,
+                      lambda i, text: tell(n + i + 1, 2 * n, text))
+
+    out = chunked(plan_chunk, "plans")
+    simulation = None if evaluate is None else CycleSimulation(
+        **{name: out[f"sim_{name}"] for name in CycleSimulation._fields})
+    batch = CycleBatch(
+        cases=cases, **{name: out[name] for name in _PLANNED}, path_seconds=routes[
+            "path_seconds"], summary={}, simulation=simulation)
+    summary = summarize_cycles(batch)
+    if folder is not None:
+        summary["chunks"] = {
+            "size": plan.size, "count": plan.count, "kept_paths": kept["paths"],
+            "kept_plans": kept["plans"],
+            "rejected": [os.path.join(stage, name) for stage, store in stores.items()
+                         for name in store.rejected]}
+    return batch._replace(summary=summary)
+
+
+#: The version of what a chunk of `plan_cycles` holds (part of the run's identity).
+_RECORD = "cycles-1"
+
+#: The per-case arrays of the plans' stage, with their value where a case has no plan.
+_PLANNED = {"ok": False, "finite": False, "collision_free": False, "feasible": False,
+            "min_clearance_m": math.nan, "tf": math.nan, "residual_sway_deg": math.nan,
+            "plan_seconds": math.nan, "seconds": math.nan, "reason": "", "detail": ""}
+
+#: The per-case arrays of the execution in MuJoCo, with their value where a case is not run.
+_SIMULATED = {"sim_evaluated": False, "sim_contact_steps": -1, "sim_collision_free": False,
+              "sim_min_clearance_m": math.nan, "sim_nearest": "",
+              "sim_residual_sway_deg": math.nan, "sim_diverged": False,
+              "sim_seconds": math.nan}
+
+#: The per-case arrays of the paths' stage (``route``: the poses and the path as JSON).
+_ROUTED = {"route": "", "tf": math.nan, "path_seconds": math.nan, "route_seconds": math.nan,
+           "reason": "", "detail": ""}
+
+
+def _columns(rows: list[dict], schema: dict) -> dict[str, np.ndarray]:
+    """Rows of values as arrays, one a key of `schema`, each of its default's type."""
+    kind = lambda v: str if isinstance(v, str) else type(v)
+    return {k: np.asarray([r[k] for r in rows], dtype=kind(v)) for k, v in schema.items()}
+
+
+def _fingerprint(*values) -> str:
+    """A hash of NamedTuples, tuples, arrays, numbers, strings and None, nested: the identity of
+    what they determine (`jaxdp.batching.array_checksum` of their leaves, each named by its
+    path through the fields), 16 hex digits."""
+
+    def leaves(value, name):
+        if hasattr(value, "_asdict"):
+            items = value._asdict().items()
+        elif isinstance(value, (tuple, list)):
+            items = ((str(i), v) for i, v in enumerate(value))
+        else:
+            return {name: np.asarray("None" if value is None else value)}
+        out = {}
+        for key, v in items:
+            out.update(leaves(v, f"{name}/{key}"))
+        return out
+
+    return batching.array_checksum(leaves(values, ""))[:16]
+
+
+def _route_json(route) -> str:
+    """The poses and the path of a route (`_route`) as JSON, exactly (floats by repr)."""
+    q_pick, q_drop, path, _ = route
+    plain = lambda v: np.asarray(v).tolist()
+    return json.dumps({"q_pick": plain(q_pick), "q_drop": plain(q_drop),
+                       "path": {k: plain(v) for k, v in path._asdict().items()}})
+
+
+def _route_from_json(text: str, params: CraneParams, s) -> tuple:
+    """The route of `_route_json`, timed again on the grid (the timing is NumPy, exact)."""
+    d = json.loads(text)
+    p = d["path"]
+    path = Path(**{**p, "via_points": np.asarray(p["via_points"], float).reshape(-1, 4),
+                   "edge_clearances": np.asarray(p["edge_clearances"], float)})
+    return (np.asarray(d["q_pick"], float), np.asarray(d["q_drop"], float), path,
+            time_parameterize(path, params, s.tf, s.steps))
+
+
+def _routes(cases, index, site, params, s, tell) -> dict:
+    """The host's stage (end poses, global path, timing) of the cases `index`: per-case arrays
+    of `_ROUTED`."""
+    rows = []
+    for i in index:
+        began = time.perf_counter()
+        row = dict(_ROUTED)
         try:
             pick, drop = _point("pick", cases.pick[i]), _point("drop", cases.drop[i])
         except validation.SettingError as e:
-            reason[i], detail[i] = "invalid point", e.message
+            row.update(reason="invalid point", detail=e.message)
         else:
             try:
-                routes[i] = (pick, drop, _route(site, pick, drop, params, s, quiet))
-                path_seconds[i] = routes[i][2][2].seconds
+                r = _route(site, pick, drop, params, s, _quiet)
+                row.update(route=_route_json(r), tf=float(r[3].tf),
+                           path_seconds=float(r[2].seconds))
             except NoPathError as e:
-                reason[i], detail[i] = "no path", e.path.reason
-                path_seconds[i] = e.path.seconds
+                row.update(reason="no path", detail=e.path.reason,
+                           path_seconds=float(e.path.seconds))
             except validation.SettingError as e:
-                reason[i] = "out of reach" if "out of the crane's reach" in e.message else (
-                    "pose not clear")
-                detail[i] = e.message
-        seconds[i] = time.perf_counter() - began[i]
-        tell(i + 1, 2 * n, f"case {i}: " + ("routed" if routes[i] else reason[i]))
-    tfs = [r[2][3].tf for r in routes if r is not None]
-    check = Check.with_step(1e-3, max(tfs), s.steps) if tfs else None
-    moves = [None] * n
-    for i, r in enumerate(routes):
-        if r is not None:
+                row.update(reason="out of reach" if "out of the crane's reach" in e.message
+                           else "pose not clear", detail=e.message)
+        row["route_seconds"] = time.perf_counter() - began
+        rows.append(row)
+        tell(i, f"case {i}: " + ("routed" if row["route"] else row["reason"]))
+    return _columns(rows, _ROUTED)
+
+
+def _plans(cases, routes, index, site, params, s, check, simulate, tell) -> dict:
+    """The device's stage (the constrained plan, its judgement, with `simulate` its execution
+    in MuJoCo) of the cases `index` along their `routes`: per-case arrays of `_PLANNED` (and
+    `_SIMULATED`)."""
+    rows = []
+    for i in index:
+        row = {**_PLANNED, **(_SIMULATED if simulate else {}),
+               "reason": str(routes["reason"][i]), "detail": str(routes["detail"][i]),
+               "seconds": float(routes["route_seconds"][i])}
+        if routes["route"][i]:
+            route = _route_from_json(str(routes["route"][i]), params, s)
             t0 = time.perf_counter()
-            moves[i] = _plan_route(site, r[0], r[1], params, s, r[2], check, quiet,
-                                   began[i])
-            seconds[i] += time.perf_counter() - t0
-            reason[i] = _first_reason(moves[i])
-            detail[i] = "; ".join(moves[i].reasons)
-        tell(n + i + 1, 2 * n, f"case {i}: " + (reason[i] or "ok"))
-    field = lambda name, empty: np.array([empty if m is None else getattr(m, name)
-                                          for m in moves])
-    batch = CycleBatch(
-        cases=cases, ok=field("ok", False), finite=field("finite", False),
-        collision_free=field("collision_free", False), feasible=field("feasible", False),
-        min_clearance_m=field("min_clearance_m", math.nan).astype(float),
-        tf=field("tf", math.nan).astype(float),
-        residual_sway_deg=field("residual_sway_deg", math.nan).astype(float),
-        plan_seconds=field("plan_seconds", math.nan).astype(float), path_seconds=path_seconds,
-        seconds=seconds, reason=reason.astype(str), detail=detail.astype(str), summary={})
-    return batch._replace(summary=summarize_cycles(batch))
+            move = _plan_route(site, np.asarray(cases.pick[i]), np.asarray(cases.drop[i]),
+                               params, s, route, check, _quiet, t0)
+            row.update({k: getattr(move, k) for k in (
+                "ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
+                "residual_sway_deg", "plan_seconds")})
+            row.update(seconds=row["seconds"] + time.perf_counter() - t0,
+                       reason=_first_reason(move), detail="; ".join(move.reasons))
+            if simulate and move.finite:
+                row.update(_simulated(move, site, params, s, *simulate))
+        rows.append(row)
+        tell(i, f"case {i}: " + (row["reason"] or "ok"))
+    return _columns(rows, {**_PLANNED, **(_SIMULATED if simulate else {})})
+
+
+def _simulated(move: CycleMove, site, params, s, command, model, controller_model) -> dict:
+    """`move`'s plan on the site in C MuJoCo (`simulate_on_site`): the `_SIMULATED` values."""
+    from ..simulator.site_geometry import simulate_on_site
+
+    t0 = time.perf_counter()
+    r = simulate_on_site(np.asarray(move.constrained.plan.us), move.maneuver, site, params,
+                         radii=s.path_config.radii, command=command, model=model,
+                         controller_model=controller_model).report
+    return {"sim_evaluated": True, "sim_contact_steps": int(r.contact_steps),
+            "sim_collision_free": bool(r.collision_free),
+            "sim_min_clearance_m": float(r.min_clearance_m),
+            "sim_nearest": "/".join(r.nearest),
+            "sim_residual_sway_deg": float(np.degrees(np.max(r.residual_sway))),
+            "sim_diverged": bool(r.diverged), "sim_seconds": time.perf_counter() - t0}
+
+
+def _quiet(text: str) -> None:
+    pass
 
 
 def _stats(values, worst) -> dict:
@@ -315,7 +543,10 @@ def summarize_cycles(batch: CycleBatch) -> dict:
     p50/p95/worst of tf [s] (worst: the longest), min_clearance_m [m] (worst: the least; p95:
     its 5th percentile, which 95 % of the cases keep) and residual_sway_deg (the largest), over
     the ok cases (``ok_*``) and over every finite case (``all_*``: a failed plan's figures are
-    not hidden); seconds per case."""
+    not hidden); seconds per case. With a `CycleSimulation`, the execution in MuJoCo over the
+    cases run (``sim_*``): how many, how many collision-free, with a contact, diverged, ok and
+    collision-free in MuJoCo too, the most contact steps of a case, p50/p95/worst of the least
+    clearance and of the residual sway (as above), and seconds per case."""
     ok, finite = np.asarray(batch.ok, bool), np.asarray(batch.finite, bool)
     planned = np.isfinite(batch.plan_seconds)
     out = {
@@ -340,4 +571,20 @@ def summarize_cycles(batch: CycleBatch) -> dict:
     out["path_seconds_mean"] = (float(np.nanmean(batch.path_seconds))
                                 if np.any(np.isfinite(batch.path_seconds)) else None)
     out["seconds"] = float(np.sum(batch.seconds))
+    sim = batch.simulation
+    if sim is not None:
+        ran = np.asarray(sim.evaluated, bool)
+        free = np.asarray(sim.collision_free, bool) & ran
+        clearance, sway = np.asarray(sim.min_clearance_m), np.asarray(sim.residual_sway_deg)
+        out.update({
+            "sim_evaluated": int(ran.sum()),
+            "sim_collision_free": int(free.sum()),
+            "sim_contact_cases": int(np.sum(ran & (np.asarray(sim.contact_steps) > 0))),
+            "sim_diverged": int(np.sum(ran & np.asarray(sim.diverged, bool))),
+            "sim_ok_and_collision_free": int(np.sum(ok & free)),
+            "sim_contact_steps_worst": int(np.max(sim.contact_steps[ran])) if ran.any() else None,
+            "sim_min_clearance_m": _stats(clearance[ran & np.isfinite(clearance)], np.min),
+            "sim_residual_sway_deg": _stats(sway[ran & np.isfinite(sway)], np.max),
+            "sim_seconds_per_case": float(np.mean(sim.seconds[ran])) if ran.any() else None,
+        })
     return out
