@@ -176,10 +176,25 @@ def _sway_step(sway, q, qd, u, dt, p):
     return _rk4(tuple(sway), lambda stage: forcing[stage], dt, p)
 
 
-def _joint_step(q, qd, u, dt):
-    """The joints' exact step under held u (`jaxdp.integrate.joint_starts`)."""
-    return (tuple(q[j] + (dt * qd[j] + 0.5 * dt * dt * u[j]) for j in range(4)),
-            tuple(qd[j] + dt * u[j] for j in range(4)))
+def _compensated(total, comp, x):
+    """One step of Kahan's compensated sum: (total + x, the new compensation). The kernel's
+    long sums (the joints over N steps, the Gramian's N terms) run sequentially, where XLA
+    forms them by associative scans and tree reductions (rounding error growing with log N,
+    not N). Measured in float32, N = 350, 16 random maneuvers: compensated, the grid-check
+    residual sway lands 2.5e-7 rad from float64's instead of 7.9e-7 (XLA's float32: 8.4e-7);
+    the inputs stay 2.6e-5 of max |u| from float64's either way (XLA's float32: 4.1e-5)."""
+    y = x - comp
+    t = total + y
+    return t, (t - total) - y
+
+
+def _joint_step(q, qd, comp, u, dt):
+    """The joints' exact step under held u (`jaxdp.integrate.joint_starts`), compensated:
+    (q, qd, their 8 compensations)."""
+    out = [_compensated(q[j], comp[j], dt * qd[j] + 0.5 * dt * dt * u[j]) for j in range(4)]
+    out += [_compensated(qd[j], comp[4 + j], dt * u[j]) for j in range(4)]
+    return (tuple(t for t, _ in out[:4]), tuple(t for t, _ in out[4:]),
+            tuple(c for _, c in out))
 
 
 def _partials(sway, q, qd, u, p):
@@ -306,16 +321,17 @@ def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
     store_state(nxs_ref, 0, q0, rest, sway0)
 
     def nominal_step(k, carry):
-        q, qd, s = carry
+        q, qd, comp, s = carry
         u = ubar(k)
         for j in range(4):
             nus_ref[k, j, :] = u[j]
         s = _sway_step(s, q, qd, u, h, p)
-        q, qd = _joint_step(q, qd, u, h)
+        q, qd, comp = _joint_step(q, qd, comp, u, h)
         store_state(nxs_ref, k + 1, q, qd, s)
-        return q, qd, s
+        return q, qd, comp, s
 
-    jax.lax.fori_loop(0, N, nominal_step, (tuple(q0), rest, tuple(sway0)))
+    comp0 = tuple(zero for _ in range(8))
+    jax.lax.fori_loop(0, N, nominal_step, (tuple(q0), rest, comp0, tuple(sway0)))
 
     # 2. Backward: A_k, B_k at the nominal, Phi_{k-1} = Phi_k A_k, G_k = Phi_k B_k. Phi_k's
     # joint rows are the double integrator's over the remaining steps, (1, t_k; 0, 1) with
@@ -355,18 +371,26 @@ def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
     def g_joint_q(k):  # G_k[q_j, j] = 0.5 h^2 + t_k h, t_k = (N - 1 - k) h
         return b_q + (N - 1 - k).astype(dtype) * h * b_qd
 
-    def gramian_step(k, acc):
-        w_qq, w_qqd, w_qdqd, w_qs, w_qds, w_ss = acc
+    def gramian_terms(k):  # the 45 distinct entries of G_k G_k'
         gq = g_joint_q(k)
         G = [[gs_ref[k, 4 * r + j, :] for j in range(4)] for r in range(4)]
-        w_qs = tuple(tuple(w_qs[j][r] + gq * G[r][j] for r in range(4)) for j in range(4))
-        w_qds = tuple(tuple(w_qds[j][r] + b_qd * G[r][j] for r in range(4)) for j in range(4))
-        w_ss = tuple(w_ss[t] + _dot(G[r], G[c]) for t, (r, c) in enumerate(_PAIRS))
-        return w_qq + gq * gq, w_qqd + gq * b_qd, w_qdqd + b_qd * b_qd, w_qs, w_qds, w_ss
+        return ([gq * gq, gq * b_qd, b_qd * b_qd]
+                + [gq * G[r][j] for j in range(4) for r in range(4)]
+                + [b_qd * G[r][j] for j in range(4) for r in range(4)]
+                + [_dot(G[r], G[c]) for r, c in _PAIRS])
 
-    four = tuple(tuple(zero for _ in range(4)) for _ in range(4))
-    acc0 = (zero, zero, zero, four, four, tuple(zero for _ in _PAIRS))
-    w_qq, w_qqd, w_qdqd, w_qs, w_qds, w_ss = jax.lax.fori_loop(0, N, gramian_step, acc0)
+    def gramian_step(k, acc):
+        total, comp = acc
+        out = [_compensated(t, c, x) for t, c, x in zip(total, comp, gramian_terms(k))]
+        return tuple(t for t, _ in out), tuple(c for _, c in out)
+
+    n_terms = 3 + 32 + len(_PAIRS)
+    acc0 = tuple(zero for _ in range(n_terms))
+    W, _ = jax.lax.fori_loop(0, N, gramian_step, (acc0, acc0))
+    w_qq, w_qqd, w_qdqd = W[:3]
+    w_qs = [W[3 + 4 * j:7 + 4 * j] for j in range(4)]  # w_qs[j][r]: (q_j, sway r)
+    w_qds = [W[19 + 4 * j:23 + 4 * j] for j in range(4)]
+    w_ss = W[35:]
     reg = (h if integral else 1.0) / penalty  # w / p
     M = [[0.0] * 12 for _ in range(12)]
     for j in range(4):
@@ -389,7 +413,7 @@ def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
     store_state(xs_ref, 0, q0, rest, sway0)
 
     def plan_step(k, carry):
-        q, qd, s = carry
+        q, qd, comp, s = carry
         gq = g_joint_q(k)
         u_bar = ubar(k)
         u = []
@@ -399,11 +423,11 @@ def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
             u.append(u_bar[j] + (-v))
             us_ref[k, j, :] = u[j]
         s = _sway_step(s, q, qd, u, h, p)
-        q, qd = _joint_step(q, qd, u, h)
+        q, qd, comp = _joint_step(q, qd, comp, u, h)
         store_state(xs_ref, k + 1, q, qd, s)
-        return q, qd, s
+        return q, qd, comp, s
 
-    qP, _, sP = jax.lax.fori_loop(0, N, plan_step, (tuple(q0), rest, tuple(sway0)))
+    qP, _, _, sP = jax.lax.fori_loop(0, N, plan_step, (tuple(q0), rest, comp0, tuple(sway0)))
 
     # 5. The grid check: the window after tf, crane held still (rates and inputs zero, so the
     # forcing is constant), for the plan and the quintic; max |th5|, |th6| refined at peaks.
