@@ -44,7 +44,9 @@ from .model.params import CraneParams as CraneParams
 from .planning.constrained import ALConfig as ALConfig
 from .planning.constrained import ConstrainedPlan as ConstrainedPlan
 from .planning.constrained import Constraints as Constraints
+from .planning.constrained import Corridor as Corridor
 from .planning.constrained import Waypoints as Waypoints
+from .planning.constrained import corridor_along as corridor_along
 from .planning.constrained import plan_constrained as plan_constrained
 from .planning.constrained import waypoints_at as waypoints_at
 from .planning.lq.riccati import LQProblem as LQProblem

@@ -24,6 +24,12 @@ is max g (inf when not finite), so a plan is ok iff violation <= 0; feasible iff
 eight (the actuators') are met. The minimum-tf search (`jaxdp.search`) looks for the shortest
 tf whose plan is ok.
 
+The joints' position ranges (`CraneParams.joint_lower` .. `joint_upper`) are a rule of their
+own, not among the 13: `joint_range_values` normalizes a pose's distance past either end by
+the range's half-span (the form the constrained planner, `jaxdp.planning.constrained`, keeps
+<= 0 at every step), and `joint_range_use` judges a plan's whole motion with it, exactly: under
+held inputs each joint is a parabola within a step (`joint_extremes`).
+
 The maxima are not differentiable where the maximizing sample changes. `soft_abs_max` is a
 log-sum-exp surrogate with a one-sided, bounded bias (max |v| <= soft <= max |v| + T log(2 n));
 `smooth_constraints` builds the same 13 constraints from it, on the planner's own rollout and a
@@ -65,6 +71,10 @@ __all__ = [
     "smooth_constraints",
     "limits_array",
     "validate_limits",
+    "JOINT_RANGE_NAMES",
+    "joint_range_values",
+    "joint_extremes",
+    "joint_range_use",
 ]
 
 _DEG = math.pi / 180.0
@@ -78,6 +88,8 @@ CONSTRAINT_NAMES = (
 #: The groups of `CONSTRAINT_NAMES`, slices of the constraint vector: the actuator limits (a
 #: feasible plan meets these), the residual sway, the sway during the maneuver, the goal.
 ACTUATORS, RESIDUAL_SWAY, SWAY, TERMINAL = slice(0, 8), slice(8, 10), slice(10, 12), slice(12, 13)
+#: The joint ranges' entries (`joint_range_use`), one a joint.
+JOINT_RANGE_NAMES = tuple(f"joint range {j}" for j in state.JOINT_NAMES)
 
 
 class SafetyBounds(NamedTuple):
@@ -337,3 +349,78 @@ def smooth_constraints(
         sway,
         (term - 1.0)[None],
     ])  # fmt: skip
+
+
+def joint_range_values(
+    q: Float[ArrayLike, "*batch 4"],
+    params: CraneParams,
+    fraction: float = 1.0,
+    ends: Float[ArrayLike, "n 4"] | None = None,
+) -> Float[Array, "*batch 8"]:
+    """The joint ranges as normalized constraints of poses q: (q - upper) / r, then
+    (lower - q) / r, r = (joint_upper - joint_lower) / 2 each joint's half-span (met where
+    <= 0; 1e-3 is a thousandth of the half-span: 1.1 mrad of the lift, 1.25 mm of the
+    telescope).
+
+    Args:
+      q: poses (th1, th2, th3 [rad], d4 [m]), shape (..., 4).
+      params: the crane (`CraneParams.joint_lower`, `joint_upper`).
+      fraction: the share of each half-span the poses may use about its centre, in (0, 1]
+        (the headroom of `jaxdp.Constraints.fraction`).
+      ends: poses the shrunk range still holds, shape (n, 4) (a maneuver's start and goal,
+        within the full range: a start on a range's end is not a violation at any fraction);
+        None: none.
+
+    Returns:
+      g, shape (..., 8): the upper ends of th1, th2, th3, d4, then their lower ends.
+    """
+    q = jnp.asarray(q)
+    lo = jnp.stack([jnp.asarray(v, q.dtype) for v in params.joint_lower])
+    hi = jnp.stack([jnp.asarray(v, q.dtype) for v in params.joint_upper])
+    centre, r = (hi + lo) / 2, (hi - lo) / 2
+    upper, lower = centre + fraction * r, centre - fraction * r
+    if ends is not None:
+        ends = jnp.asarray(ends, q.dtype).reshape(-1, 4)
+        upper = jnp.maximum(upper, ends.max(axis=0))
+        lower = jnp.minimum(lower, ends.min(axis=0))
+    upper, lower, r = (v.reshape((1,) * (q.ndim - 1) + (4,)) for v in (upper, lower, r))
+    return jnp.concatenate([(q - upper) / r, (lower - q) / r], axis=-1)
+
+
+def joint_extremes(
+    xs: Float[ArrayLike, "T 12"], us: Float[ArrayLike, "T-1 4"], h: Float[ArrayLike, ""]
+) -> tuple[Float[Array, " 4"], Float[Array, " 4"]]:
+    """The least and the largest value of each joint over [0, tf] under held inputs, exactly.
+
+    Within step k the joints are q_k + qd_k t + u_k t^2 / 2, t in [0, h] (eq. 24's double
+    integrator), so besides the grid points an extreme can only lie at t* = -qd_k / u_k where
+    that is inside the step.
+
+    Args:
+      xs: rollout (`Plan.xs`), shape (N + 1, 12); us: held accelerations, shape (N, 4);
+      h: the step tf / N [s].
+
+    Returns:
+      (q_min, q_max), each shape (4,).
+    """
+    xs, us = jnp.asarray(xs), jnp.asarray(us)
+    q, qd = state.joints(xs), state.joint_rates(xs)
+    safe = jnp.where(us == 0, 1.0, us)
+    t = jnp.where(us == 0, 0.0, jnp.clip(-qd[:-1] / safe, 0.0, h))
+    inner = q[:-1] + qd[:-1] * t + 0.5 * us * t**2
+    every = jnp.concatenate([q, inner])
+    return every.min(axis=0), every.max(axis=0)
+
+
+def joint_range_use(
+    xs: Float[ArrayLike, "T 12"],
+    us: Float[ArrayLike, "T-1 4"],
+    h: Float[ArrayLike, ""],
+    params: CraneParams,
+) -> Float[Array, " 4"]:
+    """How far a plan's joints go past their ranges over [0, tf], per joint
+    (`JOINT_RANGE_NAMES`): the larger of its two `joint_range_values` at the joint's exact
+    extremes (`joint_extremes`), shape (4,); <= 0 where the joint stays within its range."""
+    q_min, q_max = joint_extremes(xs, us, h)
+    g = jnp.maximum(joint_range_values(q_max, params), joint_range_values(q_min, params))
+    return jnp.maximum(g[:4], g[4:])

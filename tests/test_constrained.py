@@ -216,3 +216,79 @@ def test_bad_waypoints_are_named(steps, poses, word):
     with pytest.raises(jaxdp.SettingError) as e:
         waypoints_at(steps, poses, 40)
     assert e.value.name == "waypoints" and word in str(e.value)
+
+
+# The crane at B's goal with its telescope fully in (d4 = 0, its range's lower end), Table
+# III's sway to damp in place: the free plan pulls the telescope 1 cm past its end.
+_AT_THE_END = (0.785, 0.611, -1.623, 0.0)
+_HALF_SPAN = (np.asarray(P.joint_upper) - np.asarray(P.joint_lower)) / 2
+
+
+def _in_place():
+    q = jnp.asarray(_AT_THE_END)
+    return jaxdp.Maneuver(q, q, jnp.asarray(3.5), jaxdp.maneuver("C").sway0)
+
+
+def test_the_joint_ranges_hold_where_the_free_plan_leaves_them():
+    from jaxdp.limits import joint_range_use
+
+    m, config = _in_place(), jaxdp.PlannerConfig(steps=60)
+    free = jaxdp.plan(m, P, config)
+    assert np.asarray(free.xs)[:, 6].min() < -0.008  # the telescope 8 mm past its end
+    assert float(joint_range_use(free.xs, free.us, free.h, P)[3]) > 5e-3
+    c = plan_constrained(m, P, config)
+    assert bool(c.feasible) and float(c.max_violation) <= 1e-3
+    # at every step within the range to the augmented Lagrangian's tolerance (a thousandth
+    # of the half-span), and between the steps too
+    q = np.asarray(c.plan.xs)[:, 0:8:2]
+    lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
+    assert np.all(q >= lo - 1e-3 * _HALF_SPAN) and np.all(q <= hi + 1e-3 * _HALF_SPAN)
+    assert np.all(np.asarray(joint_range_use(c.plan.xs, c.plan.us, c.plan.h, P)) <= 1e-3)
+    # the free plan's joints are infeasible by these constraints
+    g = jax.vmap(lambda x, u: constraint_values(x, u, P, Constraints()))(free.xs[:-1], free.us)
+    assert float(g.max()) > 1e-3
+    # and the sway is damped all the same, within the limits
+    report = jaxdp.check_plan(c.plan.us, m, P)
+    assert bool(report.ok) and float(np.degrees(np.max(report.residual_sway))) < 0.01
+
+
+def test_the_joint_range_constraints_against_an_independent_count():
+    """`joint_range_values` against NumPy (fraction, the ends kept), its rows in
+    `constraint_values` and their Jacobian against central differences, and `joint_extremes`
+    against the held inputs' parabolas sampled finely."""
+    from jaxdp.limits import joint_extremes, joint_range_values
+
+    rng = np.random.default_rng(0)
+    lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
+    c, r = (hi + lo) / 2, (hi - lo) / 2
+    q = rng.uniform(lo - 0.2 * r, hi + 0.2 * r, (50, 4))
+    np.testing.assert_allclose(joint_range_values(q, P),
+                               np.concatenate([(q - hi) / r, (lo - q) / r], -1), atol=1e-14)
+    ends = np.array([lo + 0.01 * r, c])  # a start near the lower ends: the range keeps it
+    upper, lower = c + 0.9 * r, np.minimum(c - 0.9 * r, ends.min(0))
+    np.testing.assert_allclose(joint_range_values(q, P, 0.9, ends),
+                               np.concatenate([(q - upper) / r, (lower - q) / r], -1),
+                               atol=1e-14)
+    x = jnp.zeros(12).at[0:8:2].set(q[0]).at[1:8:2].set(0.01)
+    u = jnp.full(4, 0.02)
+    rows = lambda x: constraint_values(x, u, P, Constraints(fraction=0.9), ends=ends)[16:24]
+    np.testing.assert_allclose(rows(x), joint_range_values(q[0], P, 0.9, ends), atol=1e-14)
+    eps, jac = 1e-6, np.asarray(jax.jacfwd(rows)(x))
+    fd = np.stack([(rows(x.at[i].add(eps)) - rows(x.at[i].add(-eps))) / (2 * eps)
+                   for i in range(12)], axis=-1)
+    np.testing.assert_allclose(jac, fd, atol=1e-8)
+    # held inputs: the joints' exact extremes lie between the grid points as often as on them
+    n, h = 40, 0.05
+    us = rng.normal(0.0, 1.0, (n, 4))
+    qs, rates = [rng.normal(0.0, 0.5, 4)], [rng.normal(0.0, 0.2, 4)]
+    for k in range(n):
+        qs.append(qs[-1] + rates[-1] * h + 0.5 * us[k] * h**2)
+        rates.append(rates[-1] + us[k] * h)
+    xs = np.zeros((n + 1, 12))
+    xs[:, 0:8:2], xs[:, 1:8:2] = np.stack(qs), np.stack(rates)
+    t = np.linspace(0.0, h, 20001)[None, :, None]
+    fine = (xs[:-1, None, 0:8:2] + xs[:-1, None, 1:8:2] * t + 0.5 * us[:, None] * t**2)
+    q_min, q_max = joint_extremes(xs, us, h)
+    np.testing.assert_allclose(q_min, fine.min(axis=(0, 1)), atol=1e-12)
+    np.testing.assert_allclose(q_max, fine.max(axis=(0, 1)), atol=1e-12)
+    assert np.any(q_max > xs[:, 0:8:2].max(0) + 1e-6)  # some extreme falls between the steps

@@ -139,6 +139,10 @@ def test_bad_settings_are_named_before_any_planning():
         (dict(clearance=-0.1), "clearance", ">= 0"),
         (dict(steps=1), "steps", ">= 2"),
         (dict(tf=0.0), "tf", "> 0"),
+        (dict(path_tol=0.0), "path_tol", "> 0"),
+        (dict(path_tol=-0.01), "path_tol", "> 0"),
+        (dict(path_tol=float("nan")), "path_tol", "finite number"),
+        (dict(waypoint_tol=0.0), "waypoint_tol", "> 0"),
         (dict(pick=(20.0, 0.0, 0.0)), "pick", "out of the crane's reach"),
         (dict(drop=(4.2, 4.3, -1.3)), "drop", "inside pile_0"),  # in the pile
     ]
@@ -198,6 +202,11 @@ def test_command_json_and_files_agree_with_the_library(move, command):
     assert s["nearest"]["obstacle"] == move.nearest.obstacle and s["site"] == "default"
     assert len(s["path"]["via_points"]) == len(move.path.via_points)
     assert s["plan_seconds"] > 0 and s["payload_range_kg"] is None
+    assert s["verdict"]["within_joint_ranges"] is True
+    assert s["joint_range"] == pytest.approx(dict(zip(("th1", "th2", "th3", "d4"),
+                                                      move.joint_range.tolist())))
+    assert s["path_deviation"] == pytest.approx(move.path_deviation, abs=1e-12)
+    assert s["path_following"] is None and s["waypoints"] is None
     files = s["files"]
     for kind in ("npz", "csv", "png", "summary"):
         assert os.path.isfile(files[kind]), kind
@@ -250,6 +259,9 @@ def _site_file(tmp_path, text, name="site.json"):
         (CLI_POINTS + ["--steps", "1"], ["--steps", ">= 2"]),
         (CLI_POINTS + ["--tf", "0"], ["--tf", "> 0"]),
         (CLI_POINTS + ["--tf", "nan"], ["--tf", "nan"]),
+        (CLI_POINTS + ["--path-tol", "0"], ["--path-tol must be a finite number > 0"]),
+        (CLI_POINTS + ["--path-tol", "nan"], ["--path-tol", "nan"]),
+        (CLI_POINTS + ["--waypoint-tol", "-1"], ["--waypoint-tol", "> 0"]),
         (CLI_POINTS + ["--seed", "-1"], ["--seed", ">= 0"]),
         (CLI_POINTS + ["--threshold", "0"], ["--threshold", "> 0"]),
         (CLI_POINTS + ["--site", "{missing}"], ["--site", "cannot be read"]),
@@ -311,3 +323,49 @@ def test_the_waypoint_timed_move_passes_the_paths_via_points(move):
     free = np.asarray(move.constrained.plan.xs)[k][:, [0, 2, 4, 6]]
     assert np.abs(free - move.path.via_points[1:-1]).max() > 0.02
     assert np.isnan(move.waypoint_error)
+
+
+def _deviation(xs, vertices):
+    """The largest distance of the states' joints from the polyline, each segment sampled at
+    20001 points (a NumPy brute force, apart from `path_distance`)."""
+    q = np.asarray(xs)[:, [0, 2, 4, 6]]
+    t = np.linspace(0.0, 1.0, 20001)[:, None]
+    points = np.concatenate([a + t * (b - a) for a, b in zip(vertices[:-1], vertices[1:])])
+    return float(np.sqrt(((q[:, None] - points[None]) ** 2).sum(-1).min(1)).max())
+
+
+def test_the_move_keeps_within_its_joint_ranges(move):
+    xs = np.asarray(move.constrained.plan.xs)
+    lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
+    q = xs[:, [0, 2, 4, 6]]
+    g = np.maximum((q.max(0) - hi), (lo - q.min(0))) / ((hi - lo) / 2)
+    # between the steps the joints come at most a_max h^2 / 8 past their extremes at the steps
+    np.testing.assert_allclose(move.joint_range, g, atol=np.max(P.acceleration_limit)
+                               * (move.tf / N) ** 2 / 8)
+    assert np.all(move.joint_range < 0)
+
+
+def test_the_path_following_move_keeps_to_the_path(move, capsys, tmp_path):
+    """Within 0.03 [rad, m] of the global path at every step, where the default plan leaves it
+    by 0.14; the sway damped and the clearance kept all the same. The command's JSON reports
+    the deviation."""
+    assert move.path_deviation > 0.1
+    assert move.path_deviation == pytest.approx(_deviation(move.constrained.plan.xs,
+                                                           move.path.via_points), abs=1e-6)
+    tol = 0.03
+    following = plan_cycle(SITE, PICK, DROP, P, steps=N, path_tol=tol)
+    assert following.ok and following.feasible and following.reasons == ()
+    assert following.path_tol == tol
+    deviation = _deviation(following.constrained.plan.xs, following.path.via_points)
+    assert deviation <= tol  # planned at 1 - 1e-3 of it, so within tol itself
+    assert following.path_deviation == pytest.approx(deviation, abs=1e-6)
+    assert following.path_deviation > 0.9 * tol  # the corridor binds
+    assert following.residual_sway_deg < 0.01 and following.min_clearance_m >= 0.05 - 1e-3
+    assert following.tf == move.tf  # the same timed path: only the plan about it differs
+    rc = cli.main(["cycle", *CLI_POINTS, "--steps", str(N), "--path-tol", str(tol),
+                   "--no-files", "--json", "-", "--quiet"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["ok"] is True
+    assert s["path_following"] == {"tol": tol, "max_deviation": pytest.approx(
+        following.path_deviation, abs=1e-12)}
+    assert s["path_deviation"] == s["path_following"]["max_deviation"]

@@ -56,28 +56,32 @@ output (unless --no-files), in --out DIR (default out/cycle):
   summary.json   the JSON summary (also written to --json FILE, '-' = stdout)
 
 JSON keys: ok (the verdict: finite, collision-free, the constrained plan
-  feasible, within the actuator limits, residual sway <= --threshold at every
-  payload judged, sway <= --max-sway if given, the goal reached), verdict {ok,
-  finite, collision_free, feasible, within_limits, residual_sway_ok, sway_ok,
-  terminal_error_ok, reasons}, collision_free (every body clear of every
-  obstacle at every step of the plan, between its steps at 1 ms and while the
-  grapple swings out after tf), min_clearance_m (at the plan's steps),
-  min_clearance_check_m (over the 1 ms check), clearance_m (asked),
-  nearest {body, obstacle, step, t_s, payload_kg}, tf_s, residual_sway_deg
-  (the worst over th5, th6 and the payloads judged), residual_sway_by_payload_deg
-  ([th5, th6] per payload), payloads_kg, feasible, max_violation, limit_use
-  {velocity, acceleration} (peak / limit per joint), pick, drop {x_m, y_m, z_m},
-  pick_pose, drop_pose {th1_deg, .., d4_m}, path {method, seed, margin_m,
-  via_points, certified_clearance_m, length_s, iterations}, timed_path {tf_s,
-  velocity_ratio, acceleration_ratio}, steps, payload_range_kg,
-  sample_payloads_kg, site, limits, plan_seconds (the constrained planning,
-  compilation included on a first run), path_seconds, seconds, dtype,
-  jax_version, jaxdp_version, device, x64, files; with --shortest: shortest
-  {found, tf_min_s, tf_below_s (the longest tf found not ok below it),
-  bang_bang_s (no move within the limits is shorter), path_tf_s, rel_tol, tried
-  [{tf_s, ok, reasons}]}, the rest describing the move at tf_min_s; waypoints
-  {tol, max_error (the largest joint error at the via-points' steps [rad, m]),
-  steps} with --waypoint-tol, else null.
+  feasible, within the actuator limits and the joint ranges, residual sway <=
+  --threshold at every payload judged, sway <= --max-sway if given, the goal
+  reached), verdict {ok, finite, collision_free, feasible, within_limits,
+  within_joint_ranges, residual_sway_ok, sway_ok, terminal_error_ok, reasons},
+  collision_free (every body clear of every obstacle at every step of the plan,
+  between its steps at 1 ms and while the grapple swings out after tf),
+  min_clearance_m (at the plan's steps), min_clearance_check_m (over the 1 ms
+  check), clearance_m (asked), nearest {body, obstacle, step, t_s, payload_kg},
+  tf_s, residual_sway_deg (the worst over th5, th6 and the payloads judged),
+  residual_sway_by_payload_deg ([th5, th6] per payload), payloads_kg, feasible,
+  max_violation, limit_use {velocity, acceleration} (peak / limit per joint),
+  joint_range {th1 .. d4} (how far each joint goes past its range over [0, tf],
+  a fraction of the range's half-span, <= 0 within), path_deviation (the plan's
+  largest distance from the global path's polyline in joint space [rad, m], at
+  its steps), pick, drop {x_m, y_m, z_m}, pick_pose, drop_pose {th1_deg, ..,
+  d4_m}, path {method, seed, margin_m, via_points, certified_clearance_m,
+  length_s, iterations}, timed_path {tf_s, velocity_ratio, acceleration_ratio},
+  steps, payload_range_kg, sample_payloads_kg, site, limits, plan_seconds (the
+  constrained planning, compilation included on a first run), path_seconds,
+  seconds, dtype, jax_version, jaxdp_version, device, x64, files; with
+  --shortest: shortest {found, tf_min_s, tf_below_s (the longest tf found not ok
+  below it), bang_bang_s (no move within the limits is shorter), path_tf_s,
+  rel_tol, tried [{tf_s, ok, reasons}]}, the rest describing the move at
+  tf_min_s; waypoints {tol, max_error (the largest joint error at the
+  via-points' steps [rad, m]), steps} with --waypoint-tol, else null;
+  path_following {tol, max_deviation} with --path-tol, else null.
 
 exit codes: 0 the move is ok; 3 it is finite and its files are written, but not
   ok (see verdict.reasons); 1 the plan or its simulation is not finite; 2 bad
@@ -85,6 +89,7 @@ exit codes: 0 the move is ok; 3 it is finite and its files are written, but not
   pick or drop out of reach or not clear of the site, or no path between them.
 
 examples: jaxdp cycle --pick 4.24 0 1.72 --drop 4.13 4.13 -0.2
+          jaxdp cycle --pick 4.24 0 1.72 --drop 4.13 4.13 -0.2 --path-tol 0.03
           jaxdp cycle --pick 4.24 0 1.72 --drop 4.13 4.13 -0.2 --payload-range 250 1500
           jaxdp cycle --site my_site.json --pick 4.24 0 1.72 --drop 4.13 4.13 -0.2 --json -
 """
@@ -126,6 +131,11 @@ def add_parser(sub) -> None:
                    help="the waypoint-timed variant: the plan passes the global path's "
                    "via-points at the timed path's own times, each joint within TOL [rad, m], "
                    "> 0 (default: the path is the plan's reference and first guess only)")
+    p.add_argument("--path-tol", type=float, default=None, metavar="M",
+                   help="the path-following variant: at every step the joints keep within M "
+                   "of the global path's polyline (Euclidean in joint space [rad, m]), at "
+                   "whatever time, > 0 (default: free to leave the path wherever the "
+                   "clearance allows)")
     p.add_argument("--shortest", action="store_true",
                    help="find the shortest ok move instead (jaxdp.cycle.shortest_cycle: from "
                    "the path's timing, bisected down to within --shortest-tol of the longest "
@@ -155,7 +165,7 @@ def _site(path):
 
 
 def run(args) -> int:
-    from ..cycle.move import plan_cycle
+    from ..cycle.move import _tolerance, plan_cycle
     from ..cycle.path import NoPathError, PathConfig
     from ..cycle.shortest import shortest_cycle
     from ..planning.planner import PlannerConfig
@@ -164,9 +174,8 @@ def run(args) -> int:
     if args.shortest and args.tf is not None:
         error("--tf and --shortest exclude each other: --shortest chooses tf")
         return EXIT_USAGE
-    if args.waypoint_tol is not None and not args.waypoint_tol > 0:
-        error(f"--waypoint-tol must be > 0 [rad, m], got {args.waypoint_tol:g}")
-        return EXIT_USAGE
+    _tolerance("waypoint_tol", args.waypoint_tol)  # named by its flag, before any work
+    _tolerance("path_tol", args.path_tol)
     if not 0 < args.shortest_tol < 1:
         error(f"--shortest-tol must be in (0, 1), got {args.shortest_tol:g}")
         return EXIT_USAGE
@@ -187,7 +196,7 @@ def run(args) -> int:
 
     options = dict(payload_range=args.payload_range, clearance=args.clearance,
                    steps=args.steps, path_config=path_config, bounds=bounds, progress=say,
-                   waypoint_tol=args.waypoint_tol)
+                   waypoint_tol=args.waypoint_tol, path_tol=args.path_tol)
     shortest = None
     try:
         if args.shortest:
@@ -208,6 +217,8 @@ def run(args) -> int:
     summary["waypoints"] = (None if args.waypoint_tol is None else
                             {"tol": args.waypoint_tol, "max_error": move.waypoint_error,
                              "steps": [int(k) for k in move.timed.via_index[1:-1]]})
+    summary["path_following"] = (None if args.path_tol is None else
+                                 {"tol": args.path_tol, "max_deviation": move.path_deviation})
     if shortest is not None:
         summary["shortest"] = {
             "found": shortest.found, "tf_min_s": shortest.tf_min if shortest.found else None,
@@ -250,6 +261,7 @@ def cycle_summary(move, site_name: str, bounds, path_config) -> dict:
             "collision_free": bool(move.collision_free),
             "feasible": bool(move.feasible),
             "within_limits": met(ACTUATORS),
+            "within_joint_ranges": bool(np.all(np.asarray(move.joint_range) <= 0)),
             "residual_sway_ok": met(RESIDUAL_SWAY),
             "sway_ok": met(SWAY),
             "terminal_error_ok": met(TERMINAL),
@@ -273,6 +285,8 @@ def cycle_summary(move, site_name: str, bounds, path_config) -> dict:
                       for kind, sl in (("velocity", slice(0, 4)),
                                        ("acceleration", slice(4, 8)))},
         "constraints": dict(zip(CONSTRAINT_NAMES, g.tolist())),
+        "joint_range": dict(zip(JOINT_NAMES, np.asarray(move.joint_range, float).tolist())),
+        "path_deviation": float(move.path_deviation),
         "pick": _xyz(move.pick),
         "drop": _xyz(move.drop),
         "pick_pose": units.joint_dict(move.q_pick),
@@ -387,7 +401,11 @@ def format_table(summary: dict) -> str:
         f"{s['limits']['residual_sway_deg']:g} deg)",
         f"constrained plan: {'feasible' if s['feasible'] else 'NOT feasible'} (largest "
         f"violation {s['max_violation']:.3g}); largest use: velocity {100 * vel[jv]:.1f} % "
-        f"({jv}), acceleration {100 * acc[ja]:.1f} % ({ja})",
+        f"({jv}), acceleration {100 * acc[ja]:.1f} % ({ja}); joint ranges "
+        + ("kept" if v["within_joint_ranges"] else "NOT kept"),
+        f"path: the plan's largest distance from the global path {s['path_deviation']:.3g} "
+        "[rad, m]" + (f" (--path-tol {s['path_following']['tol']:g})"
+                      if s.get("path_following") else ""),
         "verdict: ok (collision-free, feasible, within the limits and the tolerances)"
         if v["ok"] else "verdict: NOT ok (" + ", ".join(v["reasons"]) + ")",
         f"time: path {s['path_seconds']:.2f} s, plan {s['plan_seconds']:.2f} s (compilation "

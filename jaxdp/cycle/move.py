@@ -10,33 +10,40 @@ A move is the pipeline of `jaxdp.cycle.path` and `jaxdp.planning.constrained` in
    the drop pose nearest each other in time at the velocity limits, max_j |dq_j| / v_j (the
    path's metric): the crane does not fold over to the other elbow between them when it need
    not. Poses off the ends of the joint ranges come first (the telescope fully in is such an
-   end): the plan moves the joints about the path to damp the sway, and the joint ranges are
-   not among its constraints.
+   end): the plan moves the joints about the path to damp the sway, and at a range's end it
+   could only do so one way.
 2. The global path. `jaxdp.cycle.path.find_path`: a joint-space polyline whose every edge
    keeps the hanging grapple's envelope clear of the site by `PathConfig.margin`.
 3. Its timing. `jaxdp.cycle.path.time_parameterize`: rest-to-rest on the N-step grid, the
    shortest within the velocity and acceleration limits (or a given tf); its held inputs are
    the planner's nominal r_k.
 4. The plan. `jaxdp.plan_constrained` minimises eq. 27 about that nominal (``reference=``,
-   also the first guess) subject to the joint acceleration and rate limits and, at every step
-   k, clearance - d_bo(x_k) <= 0 for every body b (boom tip, grapple at m0, payload at m) and
-   obstacle o of the site (`jaxdp.cycle.site.body_distances` of the state of eq. 23: the
-   grapple and payload where the plan's own sway puts them). With a payload range, one input
-   sequence for Gauss-Lobatto samples of the payload mass m (`jaxdp.parameter_range`), each
-   sample's swinging bodies kept clear.
+   also the first guess) subject to the joint acceleration and rate limits, the joint ranges
+   and, at every step k, clearance - d_bo(x_k) <= 0 for every body b (boom tip, grapple at
+   m0, payload at m) and obstacle o of the site (`jaxdp.cycle.site.body_distances` of the
+   state of eq. 23: the grapple and payload where the plan's own sway puts them). With a
+   payload range, one input sequence for Gauss-Lobatto samples of the payload mass m
+   (`jaxdp.parameter_range`), each sample's swinging bodies kept clear. Two variants keep the
+   plan to the path itself: ``waypoint_tol`` (the joints at the path's interior via-points at
+   the timed path's own steps, `jaxdp.planning.constrained.Waypoints`) and ``path_tol`` (the
+   joints within that distance of the path's polyline at every step, at whatever time:
+   `jaxdp.planning.constrained.Corridor`).
 5. The judgement, on the plan's held inputs: the least distance between any body and any
    obstacle at each step of the plan's rollout on the nonlinear model (eqs. 10-11, the
    planner's RK4 steps) for each payload judged, and the residual sway after tf by the
    library's check (`jaxdp.metrics.resimulate` with RK4 steps of at most 1 ms, the crane held
-   still for 6 s), with the actuator limits and the goal (`jaxdp.limits.limit_report`).
+   still for 6 s), with the actuator limits and the goal (`jaxdp.limits.limit_report`), the
+   joints' exact excursion over [0, tf] against their ranges (`jaxdp.limits.joint_range_use`)
+   and the plan's largest distance from the path (`jaxdp.planning.constrained.path_distance`).
 
 The move is collision-free when that least distance is > 0 at every step of the plan and at
 every step of the check (between the plan's steps, at most 1 ms apart, and after tf; the
 constraints of step 4 hold at the plan's steps only, so the check is what says whether the
 bodies stay clear between them), and ok when it is
 collision-free, the constrained plan is feasible, and the plan is finite, within the actuator
-limits and reaches the goal with at most `SafetyBounds.residual_sway_deg` of residual sway at
-every payload judged: the verdict of `jaxdp plan`, with the site.
+limits and the joint ranges and reaches the goal with at most `SafetyBounds.residual_sway_deg`
+of residual sway at every payload judged: the verdict of `jaxdp plan`, with the site and the
+joint ranges.
 """
 
 from __future__ import annotations
@@ -52,7 +59,13 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import validation
-from ..limits import CONSTRAINT_NAMES, SafetyBounds, limit_report
+from ..limits import (
+    CONSTRAINT_NAMES,
+    JOINT_RANGE_NAMES,
+    SafetyBounds,
+    joint_range_use,
+    limit_report,
+)
 from ..metrics import Check, resimulate
 from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
@@ -62,6 +75,8 @@ from ..planning.constrained import (
     ALConfig,
     ConstrainedPlan,
     Constraints,
+    corridor_along,
+    path_distance,
     plan_constrained,
     waypoints_at,
 )
@@ -145,8 +160,13 @@ class CycleMove(NamedTuple):
       residual_sway_by_payload_deg: [th5, th6] for each payload judged [deg], shape (M, 2).
       constraints: the normalized constraints of `jaxdp.limits.CONSTRAINT_NAMES` (value / bound
         - 1, met where <= 0), the largest over the payloads judged, shape (13,).
-      feasible: the constrained plan met every constraint (limits and clearance) within its
-        augmented Lagrangian's tolerance (`ConstrainedPlan.feasible`).
+      joint_range: how far the joints go past their ranges over [0, tf], exactly, as fractions
+        of each range's half-span (`jaxdp.limits.joint_range_use`, `JOINT_RANGE_NAMES`; met
+        where <= 0), shape (4,).
+      feasible: the constrained plan met every constraint (limits, joint ranges, clearance,
+        the path's with ``path_tol`` or ``waypoint_tol``) within its augmented Lagrangian's
+        tolerance (`ConstrainedPlan.feasible`), and its joints stay within their ranges
+        (`joint_range` <= 0).
       finite: the plan and its judgement are finite.
       ok: finite, collision-free, feasible, and every constraint of `constraints` met.
       reasons: why not ok, empty when ok.
@@ -154,6 +174,10 @@ class CycleMove(NamedTuple):
       plan_seconds: the constrained planning's wall time [s], compilation included on a first
         call with these shapes and settings.
       seconds: the whole call's wall time [s].
+      path_deviation: the largest distance of the plan's joints from the global path's
+        polyline over the plan's N + 1 steps (`jaxdp.planning.constrained.path_distance`,
+        Euclidean in joint space [rad, m]), whichever variant planned it.
+      path_tol: the path-following variant's tolerance, None without it.
       waypoint_error: with ``waypoint_tol``, the largest |q(x_k) - q_via| over the path's
         interior via-points at their timed steps k and the joints [rad, m]; NaN without.
     """
@@ -180,6 +204,7 @@ class CycleMove(NamedTuple):
     residual_sway_deg: float
     residual_sway_by_payload_deg: Float[np.ndarray, "M 2"]
     constraints: Float[np.ndarray, " 13"]
+    joint_range: Float[np.ndarray, " 4"]
     feasible: bool
     finite: bool
     ok: bool
@@ -187,6 +212,8 @@ class CycleMove(NamedTuple):
     path_seconds: float
     plan_seconds: float
     seconds: float
+    path_deviation: float
+    path_tol: float | None = None
     waypoint_error: float = math.nan
 
 
@@ -219,9 +246,9 @@ def _end_poses(pick, drop, site, params, config) -> tuple[np.ndarray, np.ndarray
     (`hanging_poses`) and clear the site by the path's margin with the grapple hanging still,
     the pair nearest each other in time at the velocity limits, max_j |dq_j| / v_j (the path's
     metric), of poses off the ends of the joint ranges where there are such (the plan moves
-    the joints about the path to damp the sway, and the joint ranges are not its
-    constraints). A `SettingError` named ``pick`` or ``drop`` when a point is out of reach or none
-    of its poses is clear (naming the body and the obstacle of its clearest pose)."""
+    the joints about the path to damp the sway, at a range's end one way only). A
+    `SettingError` named ``pick`` or ``drop`` when a point is out of reach or none of its poses
+    is clear (naming the body and the obstacle of its clearest pose)."""
     clear = []
     for name, point in (("pick", pick), ("drop", drop)):
         poses = hanging_poses(point, params)
@@ -275,6 +302,25 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
 _judge_jit = jax.jit(_judge, static_argnames=("check", "steps", "bounds", "substeps"))
 
 
+def _geometry(xs, us, h, params, vertices):
+    """The plan's joints against their ranges over [0, tf] (`joint_range_use`, (4,)) and
+    their distance from the path's polyline at each step ((N + 1,), `path_distance`)."""
+    distance = jax.vmap(lambda x: path_distance(x[state.JOINTS], vertices))(xs)
+    return joint_range_use(xs, us, h, params), distance
+
+
+_geometry_jit = jax.jit(_geometry)
+
+
+def _padded(via_points) -> np.ndarray:
+    """The path's via-points (K, 4) padded with the last to a power of two, at least 4: the
+    added segments have no length and change no distance (`path_distance`), and paths of a
+    like number of via-points share one compiled plan and judgement."""
+    v = np.asarray(via_points, float)
+    k = max(4, 1 << (len(v) - 1).bit_length())
+    return np.concatenate([v, np.repeat(v[-1:], k - len(v), axis=0)])
+
+
 def plan_cycle(
     site: Site,
     pick: ArrayLike | Sequence[float],
@@ -292,14 +338,16 @@ def plan_cycle(
     check: Check | None = None,
     progress: Callable[[str], None] | None = None,
     waypoint_tol: float | None = None,
+    path_tol: float | None = None,
 ) -> CycleMove:
     """Plan one move of the work cycle from `pick` to `drop` (the module's text: the path, its
     timing, the plan of eq. 27 under the limits and the site's clearance, its judgement).
 
-    Every setting is checked before any JAX work. The acceleration and rate limits are planned
-    at the fraction 1 - `al.tol` of themselves (`Constraints.fraction`), so that a plan that
-    meets them within the augmented Lagrangian's tolerance meets the limits themselves, as the
-    check of `jaxdp plan` wants them.
+    Every setting is checked before any JAX work. The acceleration and rate limits and the
+    joint ranges are planned at the fraction 1 - `al.tol` of themselves
+    (`Constraints.fraction`), and the path's tolerance at 1 - `al.tol` of ``path_tol``, so that
+    a plan that meets them within the augmented Lagrangian's tolerance meets them themselves,
+    as the check of `jaxdp plan` wants the limits.
 
     Args:
       site: the work site (`jaxdp.cycle.site.Site`, one site).
@@ -329,16 +377,21 @@ def plan_cycle(
         via-points at the timed path's own steps, each joint within this [rad, m], > 0
         (`jaxdp.planning.constrained.Waypoints`); None: the path is the plan's reference and
         first guess only.
+      path_tol: the path-following variant: at every step the joints keep within this of
+        the global path's polyline (`jaxdp.planning.constrained.path_distance`, Euclidean in
+        joint space [rad, m]), > 0, whenever the plan passes each part of it
+        (`jaxdp.planning.constrained.Corridor`); None: free to leave the path wherever the
+        clearance allows. With ``waypoint_tol`` as well, both hold.
 
     Returns:
       `CycleMove`.
 
     Raises:
       SettingError: a setting out of its range, named by its parameter (``pick``, ``drop``,
-        ``payload_range``, ``clearance``, ``steps``, ``tf``, a field of the site or of a
-        config); a pick or drop out of reach (``pick [20.0, 0.0, 0.0] is out of the crane's
-        reach ...``) or whose pose is not clear of the site (``drop puts the payload (hanging
-        still) 0.55 m inside pile_0``).
+        ``payload_range``, ``clearance``, ``steps``, ``tf``, ``waypoint_tol``, ``path_tol``, a
+        field of the site or of a config); a pick or drop out of reach (``pick [20.0, 0.0,
+        0.0] is out of the crane's reach ...``) or whose pose is not clear of the site (``drop
+        puts the payload (hanging still) 0.55 m inside pile_0``).
       NoPathError: no path found (`jaxdp.cycle.path.find_path`; its ``path.reason`` says
         why).
 
@@ -357,7 +410,7 @@ def plan_cycle(
     say = progress or (lambda text: None)
     pick, drop = _point("pick", pick), _point("drop", drop)
     s = _settings(site, params, payload_range, payload_samples, clearance, steps, tf,
-                  path_config, al, bounds, check, waypoint_tol)
+                  path_config, al, bounds, check, waypoint_tol, path_tol)
     route = _route(site, pick, drop, params, s, say)
     return _plan_route(site, pick, drop, params, s, route, s.check, say, start)
 
@@ -375,10 +428,17 @@ class _Settings(NamedTuple):
     bounds: SafetyBounds
     check: Check | None
     waypoint_tol: float | None = None
+    path_tol: float | None = None
+
+
+def _tolerance(name: str, value) -> float | None:
+    """A tolerance of the path's variants (``waypoint_tol``, ``path_tol``) as a float, None
+    for None; `SettingError` named `name` unless a finite number > 0 [rad, m]."""
+    return None if value is None else validation.number(name, value, above=0)
 
 
 def _settings(site, params, payload_range, payload_samples, clearance, steps, tf, path_config,
-              al, bounds, check, waypoint_tol=None) -> _Settings:
+              al, bounds, check, waypoint_tol=None, path_tol=None) -> _Settings:
     """Every setting of `plan_cycle` but the points checked (`SettingError` naming it)."""
     payload_range = _payload_range(payload_range)
     payload_samples = validation.integer("payload_samples", payload_samples, 2)
@@ -393,8 +453,8 @@ def _settings(site, params, payload_range, payload_samples, clearance, steps, tf
     if check is not None and not isinstance(check, Check):
         raise validation.SettingError("check", f"check must be a jaxdp.Check or None, got "
                                       f"{type(check).__name__}")
-    if waypoint_tol is not None:
-        waypoint_tol = validation.number("waypoint_tol", waypoint_tol, above=0)
+    waypoint_tol = _tolerance("waypoint_tol", waypoint_tol)
+    path_tol = _tolerance("path_tol", path_tol)
     path_config = PathConfig(*path_config).validate()
     al = ALConfig(*al).validate()
     bounds = SafetyBounds(*bounds).validate()
@@ -404,7 +464,7 @@ def _settings(site, params, payload_range, payload_samples, clearance, steps, tf
                parameter_range(params, count=payload_samples, placement="lobatto",
                                m=payload_range))
     return _Settings(payload_range, samples, clearance, steps, tf, path_config, al, bounds,
-                     check, waypoint_tol)
+                     check, waypoint_tol, path_tol)
 
 
 def _route(site, pick, drop, params, s: _Settings, say) -> tuple:
@@ -436,10 +496,13 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
     interior = (np.asarray(timed.via_index[1:-1], int), np.asarray(path.via_points[1:-1]))
     waypoints = (waypoints_at(*interior, steps, s.waypoint_tol)
                  if s.waypoint_tol is not None and len(interior[0]) else None)
+    vertices = _padded(path.via_points)
+    corridor = (None if s.path_tol is None else
+                corridor_along(vertices, (1.0 - al.tol) * s.path_tol))
     t0 = time.perf_counter()
     constrained = jax.block_until_ready(plan_constrained(
         m, params, config, constraints, al, samples=samples, site=site,
-        reference=jnp.asarray(timed.us, dtype), waypoints=waypoints))
+        reference=jnp.asarray(timed.us, dtype), waypoints=waypoints, corridor=corridor))
     plan_seconds = time.perf_counter() - t0
 
     say("judging the move")
@@ -462,13 +525,17 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
     min_clearance_check = float(fine.min())
     finite = finite and math.isfinite(min_clearance_check)
     collision_free = finite and min_clearance > 0.0 and min_clearance_check > 0.0
-    feasible = bool(constrained.feasible)
+    plan = constrained.plan
+    ranges, deviation = (np.asarray(v) for v in _geometry_jit(
+        plan.xs, plan.us, plan.h, params, jnp.asarray(vertices, dtype)))
+    feasible = bool(constrained.feasible) and bool(np.all(ranges <= 0))
     worst = g.max(axis=0)
     reasons = tuple(
         (["not finite"] if not finite else [])
         + ([f"a body inside {nearest.obstacle}"] if finite and not collision_free else [])
         + ([f"constraints violated by {float(constrained.max_violation):.3g}"]
-           if not feasible else [])
+           if not constrained.feasible else [])
+        + [n for n, v in zip(JOINT_RANGE_NAMES, ranges) if not v <= 0]
         + [n for n, v in zip(CONSTRAINT_NAMES, worst) if not v <= 0])
     residual_deg = residual * (180.0 / math.pi)
     waypoint_error = math.nan
@@ -483,7 +550,8 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
         min_clearance_check_m=min_clearance_check,
         clearance_check_t=float(fine_t[int(np.argmin(fine))]), collision_free=collision_free,
         residual_sway_deg=float(residual_deg.max()), residual_sway_by_payload_deg=residual_deg,
-        constraints=worst, feasible=feasible, finite=finite,
+        constraints=worst, joint_range=ranges, feasible=feasible, finite=finite,
         ok=finite and collision_free and feasible and not reasons, reasons=reasons,
         path_seconds=float(path.seconds), plan_seconds=plan_seconds,
-        seconds=time.perf_counter() - start, waypoint_error=waypoint_error)
+        seconds=time.perf_counter() - start, path_deviation=float(deviation.max()),
+        path_tol=s.path_tol, waypoint_error=waypoint_error)

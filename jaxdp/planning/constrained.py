@@ -8,8 +8,10 @@ The unconstrained planners minimise eq. 27 and check the actuator limits afterwa
 
 with g, for each step, the joint accelerations within +-`acceleration_limit`, the joint rates
 within +-`velocity_limit` (both of `CraneParams`, each as a fraction of the limit so that every
-constraint is dimensionless), and any extra constraint the caller gives (`Constraints.stage`:
-the clearance of the grapple from a work site's obstacles, say).
+constraint is dimensionless), the joints within their ranges `joint_lower` .. `joint_upper`
+(`jaxdp.limits.joint_range_values`: past either end as a fraction of the range's half-span),
+and any extra constraint the caller gives (`Constraints.stage`: the clearance of the grapple
+from a work site's obstacles, say).
 
 Method (AL-iLQR, as in ALTRO): an outer loop over Powell-Hestenes-Rockafellar augmented
 Lagrangians
@@ -25,7 +27,13 @@ length, so the planner vmaps over maneuvers and differentiates in tf like the ot
 Timed waypoints (`Waypoints`, the follow-up planners' waypoint-timed variant): at chosen
 steps k the joints q(x_k) must lie within `tol` of given poses q_k*, as the inequalities
 +-(q(x_k) - q_k*) - tol <= 0 (inactive, -1, at every other step): a plan that passes a global
-path's via-points at the path's own times (`jaxdp.plan_cycle(..., waypoints=True)`).
+path's via-points at the path's own times (`jaxdp.plan_cycle(..., waypoint_tol=)`).
+
+A path to follow (`Corridor`, the path-following variant): at every step the joints keep
+within `tol` of a joint-space polyline, d(q(x_k), path) / tol - 1 <= 0 with d the Euclidean
+distance to the nearest point of any of its segments (`path_distance`), whatever the time at
+which the plan passes each part of it: a plan that keeps to a global path's certified
+geometry with its timing free (`jaxdp.plan_cycle(..., path_tol=)`).
 
 `max_violation` is the largest g over the final plan's steps (<= 0: every constraint met);
 `feasible` is ``max_violation <= tol``. The plan starts from the unconstrained planner's first
@@ -44,6 +52,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
 from ..cycle.site import BodyRadii, Site, body_distances, validate_site
+from ..limits import joint_range_values
 from ..model import state
 from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
 from ..model.params import CraneParams
@@ -65,7 +74,8 @@ from .robust import ParameterSamples, validate_samples
 _LINE_SEARCH_AL = tuple(0.5**i for i in range(14))
 
 __all__ = ["Constraints", "ALConfig", "ConstrainedPlan", "Waypoints", "waypoints_at",
-           "constraint_values", "plan_constrained"]
+           "Corridor", "corridor_along", "path_distance", "constraint_values",
+           "plan_constrained"]
 
 
 class Constraints(NamedTuple):
@@ -75,7 +85,7 @@ class Constraints(NamedTuple):
       acceleration: |u_j| <= fraction * acceleration_limit_j at every step.
       velocity: |qd_j| <= fraction * velocity_limit_j at every step's start state.
       fraction: the share of the limits the plan may use, in (0, 1] (headroom for what the
-        servos add).
+        servos add, or for the strict check of a plan met within `ALConfig.tol`).
       stage: extra constraints, a function (x (12,), u (4,)) -> g (m,), met where g <= 0 (a
         hashable function: define it once at module level); None for none.
       clearance: with a work site given to `plan_constrained`, the least distance [m] every
@@ -83,6 +93,10 @@ class Constraints(NamedTuple):
         grapple and payload where the sway puts them) keeps from every obstacle at every
         step, >= 0 (None: the site is not a constraint).
       radii: the bodies' radii (`jaxdp.cycle.site.BodyRadii`).
+      joint_range: every joint within its range (`CraneParams.joint_lower` ..
+        `joint_upper`) at every step's start state, the range shrunk to `fraction` of its
+        half-span about its centre but never so far as to leave out the maneuver's own start
+        and goal (`jaxdp.limits.joint_range_values`).
     """
 
     acceleration: bool = True
@@ -91,6 +105,7 @@ class Constraints(NamedTuple):
     stage: Callable | None = None
     clearance: float | None = None
     radii: BodyRadii = BodyRadii()
+    joint_range: bool = True
 
     def validate(self) -> Constraints:
         """Raise `SettingError` naming the field out of its range; return self."""
@@ -169,6 +184,68 @@ def waypoints_at(steps, poses, n_steps: int, tol: float = 0.01) -> Waypoints:
     return Waypoints(jnp.asarray(q), jnp.asarray(active), jnp.asarray(float(tol)))
 
 
+class Corridor(NamedTuple):
+    """A path to follow: a tube about a joint-space polyline that the joints keep within at
+    every step, at no given time (data; vmappable).
+
+    Attributes:
+      vertices: the polyline's vertices (th1, th2, th3 [rad], d4 [m]), shape (K, 4), K >= 2
+        (a global path's `via_points`).
+      tol: the tube's radius: the largest distance of q(x_k) from the polyline
+        (`path_distance`: Euclidean in joint space, radians and metres as one), scalar > 0.
+    """
+
+    vertices: Float[Array, "K 4"]
+    tol: Float[Array, ""]
+
+
+def corridor_along(vertices, tol: float) -> Corridor:
+    """A `Corridor` of radius `tol` (> 0) about the polyline through `vertices` (K, 4), K >= 2
+    finite poses; `SettingError` named ``corridor`` or ``tol`` otherwise."""
+    import numpy as np
+
+    v = np.asarray(vertices, dtype=float)
+    if v.ndim != 2 or v.shape[1] != 4 or v.shape[0] < 2:
+        raise validation.SettingError(
+            "corridor", f"a corridor needs at least 2 poses (K, 4) as its polyline's vertices, "
+            f"got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise validation.SettingError("corridor", "the corridor's vertices must be finite")
+    tol = validation.number("tol", tol, above=0)
+    return Corridor(jnp.asarray(v), jnp.asarray(tol))
+
+
+def _safe_sqrt(s):
+    """sqrt(s) for s >= 0 with the derivative 0, not NaN, at s = 0 (a pose on the path)."""
+    positive = s > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, s, 1.0)), 0.0)
+
+
+def path_distance(q: Float[ArrayLike, " 4"],
+                  vertices: Float[ArrayLike, "K 4"]) -> Float[Array, ""]:
+    """The distance from the pose q (4,) to the polyline through `vertices` (K, 4), K >= 2:
+    min over the segments [a, b] of |q - a - t (b - a)|, t = <q - a, b - a> / |b - a|^2 clipped
+    to [0, 1] (the nearest point of the segment), Euclidean in joint space (radians and metres
+    as one). Differentiable wherever one segment is the nearest, its derivative the unit
+    vector from that point to q (0, not NaN, where the distance is exactly 0: the augmented
+    Lagrangian's Jacobians stay finite on the path); a segment of zero length is its vertex.
+
+    Examples:
+      >>> import jax.numpy as jnp
+      >>> from jaxdp.planning.constrained import path_distance
+      >>> v = jnp.array([[0.0, 0, 0, 0], [1.0, 0, 0, 0], [1.0, 1, 0, 0]])
+      >>> float(path_distance(jnp.array([0.5, 0.3, 0.0, 0.0]), v))
+      0.3
+    """
+    q, vertices = jnp.asarray(q), jnp.asarray(vertices)
+    a, e = vertices[:-1], vertices[1:] - vertices[:-1]
+    length2 = jnp.sum(e * e, axis=-1)
+    along = jnp.sum((q[None] - a) * e, axis=-1) / jnp.where(length2 > 0, length2, 1.0)
+    t = jnp.where(length2 > 0, jnp.clip(along, 0.0, 1.0), 0.0)
+    off = q[None] - a - t[:, None] * e
+    return _safe_sqrt(jnp.min(jnp.sum(off * off, axis=-1)))
+
+
 class ConstrainedPlan(NamedTuple):
     """A plan under constraints.
 
@@ -189,14 +266,18 @@ class ConstrainedPlan(NamedTuple):
 
 def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: CraneParams,
                       constraints: Constraints, site: Site | None = None,
-                      waypoint=None) -> Float[Array, " m"]:
-    """g(x, u) of one step (met where <= 0): the selected limits as fractions, the caller's
-    `stage` constraints, with a `site` and `Constraints.clearance`, clearance - d for every
-    (body, obstacle) pair [m], then, with a `waypoint` (this step's pose (4,), whether it is
+                      waypoint=None, corridor: Corridor | None = None,
+                      ends: Float[ArrayLike, "2 4"] | None = None) -> Float[Array, " m"]:
+    """g(x, u) of one step (met where <= 0), in this order: the selected limits as fractions
+    (accelerations, rates; then the joint ranges, `jaxdp.limits.joint_range_values`, holding
+    the poses `ends` (2, 4), the maneuver's start and goal, however small the fraction), the
+    caller's `stage` constraints, with a `site` and `Constraints.clearance`, clearance - d for
+    every (body, obstacle) pair [m], with a `corridor`, d(q, path) / tol - 1
+    (`path_distance`), then, with a `waypoint` (this step's pose (4,), whether it is
     active, the tolerance), +-(q - pose) - tol [rad, m] where active (-1 elsewhere); x is the
     crane's state (12,) or a robust model's stack (S copies of 12, the same joints): the
-    limits and waypoints read the first copy, the clearance every copy (each sample's grapple
-    and payload swing their own way)."""
+    limits, the path and the waypoints read the first copy, the clearance every copy (each
+    sample's grapple and payload swing their own way)."""
     copies = x.reshape(-1, 12)
     x = copies[0]
     parts = []
@@ -208,11 +289,17 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
         v = jnp.asarray(params.velocity_limit, x.dtype)
         qd = x[state.JOINT_RATES]
         parts += [qd / (frac * v) - 1.0, -qd / (frac * v) - 1.0]
+    if constraints.joint_range:
+        parts.append(joint_range_values(x[state.JOINTS], params, frac, ends))
     if constraints.stage is not None:
         parts.append(jnp.atleast_1d(constraints.stage(x, u)))
     if site is not None and constraints.clearance is not None:
         d = jax.vmap(lambda c: body_distances(c, site, params, constraints.radii))(copies)
         parts.append((constraints.clearance - d).reshape(-1).astype(u.dtype))
+    if corridor is not None:
+        vertices, tol = corridor
+        d = path_distance(x[state.JOINTS], jnp.asarray(vertices, x.dtype))
+        parts.append((d / tol - 1.0)[None])
     if waypoint is not None:
         pose, active, tol = waypoint
         off = x[state.JOINTS] - pose.astype(x.dtype)
@@ -230,7 +317,8 @@ def _al_terms(g, lam, mu):
 def optimize_constrained(model: models.PlanningModel, ubar, h, params: CraneParams,
                          config: PlannerConfig, constraints: Constraints, al: ALConfig,
                          guess=None, site: Site | None = None,
-                         waypoints: Waypoints | None = None):
+                         waypoints: Waypoints | None = None,
+                         corridor: Corridor | None = None):
     """AL-iLQR on `model` (the module docstring). Returns (us, xs, cost per outer update,
     multipliers, max violation, converged)."""
     x_goal, scale = model.goal, model.scale
@@ -245,15 +333,17 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
     else:
         use_waypoints = True
     per_step = (waypoints.q, waypoints.active)
+    us0 = ubar if guess is None else guess
+    xs0 = model.simulate(us0)
+    # the maneuver's start and goal poses, which the joint ranges hold at any fraction
+    ends = jnp.stack([xs0[0].reshape(-1, 12)[0], x_goal.reshape(-1, 12)[0]])[:, state.JOINTS]
 
     def g_of(x, u, pose, active):
         wp = (pose, active, waypoints.tol) if use_waypoints else None
-        return constraint_values(x, u, params, constraints, site, wp)
+        return constraint_values(x, u, params, constraints, site, wp, corridor, ends)
 
     g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us, *per_step)
     eq27 = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config, scale)
-    us0 = ubar if guess is None else guess
-    xs0 = model.simulate(us0)
     m = g_all(xs0, us0).shape[-1]
     # Step sizes down to 2^-13: with the penalty grown large the Gauss-Newton step can
     # overshoot the nonlinear rollout by far more than the unconstrained method's 2^-7 covers
@@ -324,7 +414,8 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
 def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConfig,
                            constraints: Constraints, al: ALConfig,
                            samples: ParameterSamples | None,
-                           site: Site | None, reference, waypoints=None) -> ConstrainedPlan:
+                           site: Site | None, reference, waypoints=None,
+                           corridor=None) -> ConstrainedPlan:
     h, x0, ubar = _nominal_inputs(m, config)
     if reference is not None:  # a given nominal (a timed global path) in place of the quintic
         ubar = jnp.asarray(reference, x0.dtype)
@@ -340,7 +431,8 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
                                 config.substeps, config.unroll)
     us, xs, cost, lam, worst, converged = optimize_constrained(model, ubar, h, params, config,
                                                                constraints, al, site=site,
-                                                               waypoints=waypoints)
+                                                               waypoints=waypoints,
+                                                               corridor=corridor)
     xs = single.simulate(us)  # the plan on `params`, as for any plan
     err = jnp.linalg.norm(xs[-1] - x_goal)
     finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
@@ -350,10 +442,11 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
     return ConstrainedPlan(plan, worst, worst <= al.tol, lam)
 
 
-def _full_precision(m, params, config, constraints, al, samples, site, reference, waypoints):
+def _full_precision(m, params, config, constraints, al, samples, site, reference, waypoints,
+                    corridor):
     with jax.default_matmul_precision("highest"):
         return _plan_constrained_impl(m, params, config, constraints, al, samples, site,
-                                      reference, waypoints)
+                                      reference, waypoints, corridor)
 
 
 _plan_constrained_jit = jax.jit(_full_precision,
@@ -367,7 +460,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
                      samples: ParameterSamples | None = None,
                      site: Site | None = None,
                      reference: Float[ArrayLike, "N 4"] | None = None,
-                     waypoints: Waypoints | None = None) -> ConstrainedPlan:
+                     waypoints: Waypoints | None = None,
+                     corridor: Corridor | None = None) -> ConstrainedPlan:
     """Plan one maneuver subject to `constraints` (the module docstring; jitted, vmappable).
 
     Args:
@@ -388,6 +482,8 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
         at rest on the same N-step grid of its tf).
       waypoints: timed waypoints (`Waypoints`, `waypoints_at`) on the plan's N-step grid: the
         joints within `tol` of each pose at its step.
+      corridor: a path to follow (`Corridor`, `corridor_along`): the joints within `tol` of
+        its polyline at every step, at whatever time.
 
     Returns:
       `ConstrainedPlan`.
@@ -432,5 +528,13 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
                 "waypoints", f"waypoints must hold q (steps, 4) and active (steps,) on the "
                 f"plan's grid of {config.steps} steps, got shapes {shapes[0]} and {shapes[1]}"
                 " (jaxdp.planning.constrained.waypoints_at builds them)")
+    if corridor is not None:
+        corridor = Corridor(*corridor)
+        shape = tuple(jnp.shape(corridor.vertices))
+        if len(shape) != 2 or shape[0] < 2 or shape[1] != 4 or jnp.ndim(corridor.tol) != 0:
+            raise validation.SettingError(
+                "corridor", f"a corridor must hold vertices (K, 4), K >= 2, and a scalar tol, "
+                f"got shapes {shape} and {tuple(jnp.shape(corridor.tol))} "
+                "(jaxdp.planning.constrained.corridor_along builds one)")
     return _plan_constrained_jit(maneuver, params, config, constraints, al, samples, site,
-                                 reference, waypoints)
+                                 reference, waypoints, corridor)
