@@ -26,6 +26,7 @@ recorded by reason, and their summary (`summarize_cycles`).
 from .batch import FAILURE_REASONS as FAILURE_REASONS
 from .batch import CycleBatch as CycleBatch
 from .batch import CycleCases as CycleCases
+from .batch import CycleSimulation as CycleSimulation
 from .batch import plan_cycles as plan_cycles
 from .batch import random_cycles as random_cycles
 from .batch import summarize_cycles as summarize_cycles
