@@ -51,6 +51,9 @@ def main():
                     help="Pallas interpreter (CPU): correctness only")
     ap.add_argument("--skip-chunk", action="store_true",
                     help="leave out the two plan_batch chunk rows")
+    ap.add_argument("--no-reference", action="store_true",
+                    help="leave out every XLA row (batches too large for XLA's memory): no "
+                         "differences then")
     ap.add_argument("--peak-tflops", type=float, default=None,
                     help="the card's peak (default: the H100/H200 data sheet's by device name)")
     args = ap.parse_args()
@@ -145,17 +148,20 @@ def main():
         s = random_scenarios(b, seed=0, dtype=dtype)
         m, mass = s.maneuver, s.payload_mass
         p = jax.tree.map(lambda v: jnp.asarray(v, dtype), params)
-        if not args.skip_chunk:
+        chunk_rows = not (args.skip_chunk or args.no_reference)
+        ref = None
+        if chunk_rows:
             fn = lambda m, w: _plan_chunk(m, w, p, cfg, check, True)
             out, c_first, c_call = timed(fn, m, mass)
             res = jnp.concatenate([out["residual_sway"], out["quintic_residual_sway"]], axis=1)
             chunk = (out["us"], res)
-        (us_ref, res_ref), first, call = timed(xla_plans, m, mass)
-        ref = (us_ref, res_ref)
-        if not args.skip_chunk:
-            row(b, "xla plan_batch chunk (gramian-grid, baseline)", c_first, c_call, *chunk,
-                ref=ref)
-        row(b, "xla plan + residuals (reference)", first, call, us_ref, res_ref, ref)
+        if not args.no_reference:
+            (us_ref, res_ref), first, call = timed(xla_plans, m, mass)
+            ref = (us_ref, res_ref)
+            if chunk_rows:
+                row(b, "xla plan_batch chunk (gramian-grid, baseline)", c_first, c_call,
+                    *chunk, ref=ref)
+            row(b, "xla plan + residuals (reference)", first, call, us_ref, res_ref, ref)
         cases = pk.case_columns(m, dtype)
         cols = pk.param_columns(params._replace(m=mass), b, dtype)
         for block in args.blocks:
@@ -187,7 +193,7 @@ def main():
         except Exception as e:
             print(f"| {b} | plan_batch_pallas | failed: {type(e).__name__}: {str(e)[:400]} |",
                   flush=True)
-        if not args.skip_chunk and not args.interpret:  # (interpreted: the tests cover it)
+        if chunk_rows and not args.interpret:  # (interpreted: the tests cover it)
             kcfg = cfg._replace(kernel="pallas")
             try:
                 out, first, call = timed(lambda m, w: _plan_chunk(m, w, p, kcfg, check, True),
