@@ -292,10 +292,21 @@ def _peak_update(peak, left, mid, right):
 
 # ---------------------------------------------------------------------------------- kernel
 
-def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
+def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time, barrier,
             case_ref, param_ref, us_ref, xs_ref, nus_ref, nxs_ref, res_ref, gs_ref):
-    """One program: `block` maneuvers, one a lane (the module docstring's five phases)."""
+    """One program: `block` maneuvers, one a lane (the module docstring's five phases).
+
+    `barrier`: a barrier of the program's threads after the phases whose outputs a later
+    phase reads back (the nominal rollout, G_k): on a GPU the thread that loads a value need
+    not be the one that stored it (Triton may stage loads through shared memory)."""
     N = n_steps
+
+    def sync():
+        if barrier:
+            from jax.experimental.pallas import triton as plt
+
+            plt.debug_barrier()
+
     cols = [case_ref[i, :] for i in range(_N_CASE)]
     q0, qf, tf, sway0 = cols[0:4], cols[4:8], cols[8], cols[9:13]
     dtype = tf.dtype
@@ -332,6 +343,7 @@ def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
 
     comp0 = tuple(zero for _ in range(8))
     jax.lax.fori_loop(0, N, nominal_step, (tuple(q0), rest, comp0, tuple(sway0)))
+    sync()  # the backward pass reads nominal_xs
 
     # 2. Backward: A_k, B_k at the nominal, Phi_{k-1} = Phi_k A_k, G_k = Phi_k B_k. Phi_k's
     # joint rows are the double integrator's over the remaining steps, (1, t_k; 0, 1) with
@@ -366,6 +378,7 @@ def _kernel(n_steps, penalty, integral, hold_steps, hold_substeps, hold_time,
     PS0 = tuple(tuple(zero for _ in range(8)) for _ in range(4))
     PT0 = tuple(tuple(zero + (1.0 if r == c else 0.0) for c in range(4)) for r in range(4))
     jax.lax.fori_loop(0, N, backward_step, (PS0, PT0))
+    sync()  # the Gramian and the plan read G_k
 
     # 3. The Gramian Wc = sum_k G_k G_k' and the solve ((w / p) I + Wc) lambda = e.
     def g_joint_q(k):  # G_k[q_j, j] = 0.5 h^2 + t_k h, t_k = (N - 1 - k) h
@@ -517,7 +530,8 @@ def plan_kernel(cases, params, steps: int, penalty: float, integral: bool = True
                                               float(check.hold_time))
     N = steps
     dtype = cases.dtype
-    kernel = functools.partial(_kernel, N, float(penalty), bool(integral), *hold)
+    kernel = functools.partial(_kernel, N, float(penalty), bool(integral), *hold,
+                               not interpret)
     lanes = lambda *shape: pl.BlockSpec(shape + (block,), lambda i: (0,) * len(shape) + (i,))
     out_shape = [jax.ShapeDtypeStruct(s + (batch,), dtype)
                  for s in ((N, 4), (N + 1, 12), (N, 4), (N + 1, 12), (_N_RESIDUAL,), (N, 16))]
