@@ -95,10 +95,12 @@ class PlannerConfig(NamedTuple):
       fused: "gramian" only (sequential): form A_k, B_k inside the suffix-product scan
         (`jaxdp.planning.lq.gramian.solve_terminal_lq_fused`) instead of storing them: about 7 times
         less memory per case in the LQ pass, for large GPU batches.
-      kernel: "xla" (default) or "pallas": the whole LNT plan in one Pallas kernel
-        (`jaxdp.experimental.pallas_plan`; Triton on a GPU, the Pallas interpreter elsewhere;
-        not differentiable). Only for method="lnt" with the sequential Gramian solver, RK4
-        step Jacobians ("rk4" or "rk4-structured") and substeps=1; unroll is not used.
+      kernel: "xla" (default) or "pallas": `plan` (and what calls it: `plan_batch`, the tf
+        search) runs the whole LNT plan in one Pallas kernel (`jaxdp.experimental.pallas_plan`;
+        Triton on a GPU, the Pallas interpreter elsewhere; not differentiable). Only for
+        method="lnt" with the sequential Gramian solver, RK4 step Jacobians ("rk4" or
+        "rk4-structured") and substeps=1; unroll is not used. The robust planner and
+        replanning, which do not go through `plan`, run XLA's.
     """
 
     steps: int = 350
