@@ -20,8 +20,8 @@ structural zeros skipped), and runs, with `lax.fori_loop`s inside the kernel:
    only its 4 x 12 sway rows are carried, and only G_k's 4 x 4 sway rows are stored, never
    A_k, B_k or Phi_k;
 3. the reachability Gramian Wc = sum_k G_k G_k' (45 distinct entries: the joints' blocks
-   are the double integrator's; compensated sums), the 12 x 12 Cholesky solve of ((w / p) I + Wc) lambda = e,
-   e = x_bar_N - x_f (LNT: d = 0, z_0 = 0), unrolled per lane;
+   are the double integrator's; compensated sums), the 12 x 12 Cholesky solve of
+   ((w / p) I + Wc) lambda = e, e = x_bar_N - x_f (LNT: d = 0, z_0 = 0), unrolled per lane;
 4. the plan u_k = u_bar_k - G_k' lambda and its nonlinear RK4 rollout (`us`, `xs`);
 5. the grid check (`jaxdp.metrics.measure`, the planner's own rollouts): the 6 s window after
    tf with the crane held still, for the plan and for the quintic, and its residual sway
