@@ -54,6 +54,7 @@ from .metrics import HOLD_TIME, Check, Metrics, Trajectory, resimulate
 from .model import state
 from .model.maneuvers import Maneuver
 from .model.params import CraneParams
+from .model.validity import joint_range_values
 
 __all__ = [
     "SafetyBounds",
@@ -349,42 +350,6 @@ def smooth_constraints(
         sway,
         (term - 1.0)[None],
     ])  # fmt: skip
-
-
-def joint_range_values(
-    q: Float[ArrayLike, "*batch 4"],
-    params: CraneParams,
-    fraction: float = 1.0,
-    ends: Float[ArrayLike, "n 4"] | None = None,
-) -> Float[Array, "*batch 8"]:
-    """The joint ranges as normalized constraints of poses q: (q - upper) / r, then
-    (lower - q) / r, r = (joint_upper - joint_lower) / 2 each joint's half-span (met where
-    <= 0; 1e-3 is a thousandth of the half-span: 1.1 mrad of the lift, 1.25 mm of the
-    telescope).
-
-    Args:
-      q: poses (th1, th2, th3 [rad], d4 [m]), shape (..., 4).
-      params: the crane (`CraneParams.joint_lower`, `joint_upper`).
-      fraction: the share of each half-span the poses may use about its centre, in (0, 1]
-        (the headroom of `jaxdp.Constraints.fraction`).
-      ends: poses the shrunk range still holds, shape (n, 4) (a maneuver's start and goal,
-        within the full range: a start on a range's end is not a violation at any fraction);
-        None: none.
-
-    Returns:
-      g, shape (..., 8): the upper ends of th1, th2, th3, d4, then their lower ends.
-    """
-    q = jnp.asarray(q)
-    lo = jnp.stack([jnp.asarray(v, q.dtype) for v in params.joint_lower])
-    hi = jnp.stack([jnp.asarray(v, q.dtype) for v in params.joint_upper])
-    centre, r = (hi + lo) / 2, (hi - lo) / 2
-    upper, lower = centre + fraction * r, centre - fraction * r
-    if ends is not None:
-        ends = jnp.asarray(ends, q.dtype).reshape(-1, 4)
-        upper = jnp.maximum(upper, ends.max(axis=0))
-        lower = jnp.minimum(lower, ends.min(axis=0))
-    upper, lower, r = (v.reshape((1,) * (q.ndim - 1) + (4,)) for v in (upper, lower, r))
-    return jnp.concatenate([(q - upper) / r, (lower - q) / r], axis=-1)
 
 
 def joint_extremes(

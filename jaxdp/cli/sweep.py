@@ -4,42 +4,13 @@ simulator), written chunk by chunk and resumable (`jaxdp.fleet.run_sweep`)."""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
 
 from . import args as cli_args
-from .report import EXIT_USAGE, emit, error, files_line, notice
+from .report import emit, files_line, notice
+from .resumable import run_resumable
 from .sweep_cycles import CYCLE_ONLY, MANEUVER_ONLY, SIZED_BY_KIND, check_flags, run_cycles
-
-#: The exit codes of a sweep interrupted by Ctrl-C (SIGINT) or terminated (SIGTERM, as `kill`,
-#: `timeout` and batch schedulers stop a job): 128 + the signal, as shells report them.
-EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
-
-
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised as Ctrl-C is, so that the sweep stops the same way (its temporary file
-    removed, its finished chunks kept)."""
-
-
-@contextlib.contextmanager
-def _terminate_as_interrupt():
-    """SIGTERM raises `_Terminated` in the main thread while the block runs."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def terminated(signum, frame):
-        raise _Terminated()
-
-    previous = signal.signal(signal.SIGTERM, terminated)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 __all__ = ["add_parser", "run", "run_resumable", "format_sweep_table", "settings_from_args"]
 
@@ -256,26 +227,6 @@ def run(args) -> int:
     summary, code = run_resumable(
         lambda: run_sweep(settings, out, progress=not args.no_progress, log=log), out)
     return code if code is not None else emit(args, summary, format_sweep_table)
-
-
-def run_resumable(work, out: str):
-    """work() with SIGTERM raised as Ctrl-C is: (its result, None), or (None, the exit code)
-    where the folder holds another sweep (`jaxdp.fleet.SweepMismatch`: 2, its message
-    printed) or the sweep was interrupted (130) or terminated (143), its finished chunks kept
-    in `out`."""
-    from ..fleet.sweep import SweepMismatch
-
-    try:
-        with _terminate_as_interrupt():
-            return work(), None
-    except SweepMismatch as e:
-        error(str(e))
-        return None, EXIT_USAGE
-    except KeyboardInterrupt as e:
-        how = "terminated" if isinstance(e, _Terminated) else "interrupted"
-        error(f"{how}: the chunks finished are kept in {out}; run the same command again to "
-              "resume")
-        return None, EXIT_TERMINATED if isinstance(e, _Terminated) else EXIT_INTERRUPTED
 
 
 def format_sweep_table(s: dict) -> str:

@@ -107,7 +107,7 @@ def run_cycles(args) -> int:
     from ..planning.planner import PlannerConfig
     from ..validation import integer, number
     from .cycle import _site
-    from .sweep import run_resumable
+    from .resumable import run_resumable
 
     check_flags(args)
     n = integer("cycles", args.cycles, 1)

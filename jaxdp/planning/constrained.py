@@ -9,7 +9,7 @@ The unconstrained planners minimise eq. 27 and check the actuator limits afterwa
 with g, for each step, the joint accelerations within +-`acceleration_limit`, the joint rates
 within +-`velocity_limit` (both of `CraneParams`, each as a fraction of the limit so that every
 constraint is dimensionless), the joints within their ranges `joint_lower` .. `joint_upper`
-(`jaxdp.limits.joint_range_values`: past either end as a fraction of the range's half-span),
+(`jaxdp.model.validity.joint_range_values`: past either end as a fraction of the range's half-span),
 and any extra constraint the caller gives (`Constraints.stage`: the clearance of the grapple
 from a work site's obstacles, say).
 
@@ -52,11 +52,10 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
 from ..cycle.site import BodyRadii, Site, body_distances, validate_site
-from ..limits import joint_range_values
 from ..model import state
 from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
 from ..model.params import CraneParams
-from ..model.validity import physically_valid, validate_params
+from ..model.validity import joint_range_values, physically_valid, validate_params
 from . import models
 from .lq.riccati import LQProblem, rollout_lq, solve_lq
 from .planner import (
@@ -96,7 +95,7 @@ class Constraints(NamedTuple):
       joint_range: every joint within its range (`CraneParams.joint_lower` ..
         `joint_upper`) at every step's start state, the range shrunk to `fraction` of its
         half-span about its centre but never so far as to leave out the maneuver's own start
-        and goal (`jaxdp.limits.joint_range_values`).
+        and goal (`jaxdp.model.validity.joint_range_values`).
     """
 
     acceleration: bool = True
@@ -269,7 +268,7 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
                       waypoint=None, corridor: Corridor | None = None,
                       ends: Float[ArrayLike, "2 4"] | None = None) -> Float[Array, " m"]:
     """g(x, u) of one step (met where <= 0), in this order: the selected limits as fractions
-    (accelerations, rates; then the joint ranges, `jaxdp.limits.joint_range_values`, holding
+    (accelerations, rates; then the joint ranges, `jaxdp.model.validity.joint_range_values`, holding
     the poses `ends` (2, 4), the maneuver's start and goal, however small the fraction), the
     caller's `stage` constraints, with a `site` and `Constraints.clearance`, clearance - d for
     every (body, obstacle) pair [m], with a `corridor`, d(q, path) / tol - 1
