@@ -22,6 +22,7 @@ from .cycle.site import Site as Site
 from .cycle.site import clearance as clearance
 from .cycle.site import default_site as default_site
 from .cycle.site import load_site as load_site
+from .experimental import pallas_plan as _pallas_plan  # noqa: F401  (registers kernel="pallas")
 from .fleet.batch import BatchResult as BatchResult
 from .fleet.batch import plan_batch as plan_batch
 from .fleet.scenarios import Scenarios as Scenarios

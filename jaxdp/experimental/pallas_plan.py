@@ -61,6 +61,7 @@ from ..metrics import Check
 from ..model.dynamics import sway_rhs
 from ..model.maneuvers import Maneuver, goal_state, initial_state
 from ..model.params import CraneParams
+from ..planning.planner import register_kernel
 from .pallas_rollout import _rk4
 
 __all__ = ["PARAM_FIELDS", "GRID_CHECK", "PallasPlans", "plan_batch_pallas", "plan_pallas",
@@ -705,3 +706,6 @@ def plan_pallas(m: Maneuver, params: CraneParams, config):
     finite = jnp.all(jnp.isfinite(out.us)) & jnp.all(jnp.isfinite(out.xs))
     return Plan(out.us, out.xs, out.nominal_us, out.nominal_xs, h, cost[None], err[None],
                 jnp.array(1), jnp.array(True), finite, physically_valid(m, params))
+
+
+register_kernel("pallas", check_kernel_config, plan_pallas)

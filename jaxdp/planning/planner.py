@@ -61,6 +61,25 @@ __all__ = ["METHODS", "EFFORTS", "SOLVERS", "KERNELS", "PlannerConfig", "Plan", 
 METHODS = ("lnt", "lcsi", "iterated")
 EFFORTS = ("integral", "sum")
 KERNELS = ("xla", "pallas")
+
+#: The fused plan kernels beside XLA's, by name: (check_config, plan). A kernel's module
+#: registers it when imported (`register_kernel`; importing `jaxdp` imports
+#: `jaxdp.experimental.pallas_plan`), so the planner does not import the layers above it.
+_FUSED_KERNELS: dict = {}
+
+
+def register_kernel(name: str, check_config, plan) -> None:
+    """Make `PlannerConfig(kernel=name)` run `plan(maneuver, params, config)` after
+    `check_config(config)` (a `SettingError` for a configuration the kernel does not
+    implement)."""
+    _FUSED_KERNELS[name] = (check_config, plan)
+
+
+def _fused_kernel(name: str):
+    if name not in _FUSED_KERNELS:
+        raise validation.SettingError("kernel", f"kernel {name!r} is not registered (import "
+                             "jaxdp.experimental.pallas_plan)")
+    return _FUSED_KERNELS[name]
 _LINE_SEARCH = tuple(0.5**i for i in range(8))
 
 
@@ -144,10 +163,8 @@ class PlannerConfig(NamedTuple):
                 "fused", "fused needs the Gramian solver (solver='gramian', parallel=False); "
                 f"method {config.method!r} with solver={config.solver!r}"
                 + (", parallel=True" if config.parallel else "") + " does not have it")
-        if v.choice("kernel", config.kernel, KERNELS) == "pallas":
-            from ..experimental.pallas_plan import check_kernel_config
-
-            check_kernel_config(config)
+        if v.choice("kernel", config.kernel, KERNELS) != "xla":
+            _fused_kernel(config.kernel)[0](config)
         return config
 
 
@@ -444,10 +461,8 @@ def _plan_of(m: Maneuver, params: CraneParams, h, ubar, model: models.PlanningMo
 
 
 def _plan_impl(m: Maneuver, params: CraneParams, config: PlannerConfig) -> Plan:
-    if config.kernel == "pallas":  # the fused LNT kernel
-        from ..experimental.pallas_plan import plan_pallas
-
-        return plan_pallas(m, params, config)
+    if config.kernel != "xla":  # a fused plan kernel
+        return _fused_kernel(config.kernel)[1](m, params, config)
     h, ubar, model = _single_problem(m, params, config)
     return _plan_of(m, params, h, ubar, model, _optimize(model, ubar, h, config))
 
