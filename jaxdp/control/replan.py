@@ -76,7 +76,10 @@ class ReplanConfig(NamedTuple):
       observer_gain: alpha in (0, 1]: the state the replanner starts from is an observer's,
         the model's prediction moved by alpha times the sway's innovation at each sample
         (1: the delayed sample itself, predicted forward; smaller filters the sensor noise,
-        which a plan from a noisy state otherwise carries into the residual).
+        which a plan from a noisy state otherwise carries into the residual). The default
+        0.01 measured best in MuJoCo over random scenarios with 0.1 deg of noise (p95 of the
+        residual over the quintic's 0.39 %, against 0.42 % at 0.005 and 0.60 % at 0.02;
+        experiments/fleet_closed_loop.py).
       interpolation: how the solution's inputs are applied between replans: "linear"
         (default: interpolated linearly between the midpoints of its steps, so the joints'
         accelerations change smoothly and servos see no step every M-th of the horizon) or
@@ -88,7 +91,7 @@ class ReplanConfig(NamedTuple):
     min_horizon: float = 0.25
     estimate: bool = True
     estimator: EstimatorConfig = EstimatorConfig()
-    observer_gain: float = 0.02
+    observer_gain: float = 0.01
     interpolation: str = "linear"
 
     def validate(self) -> ReplanConfig:
