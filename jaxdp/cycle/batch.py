@@ -280,7 +280,7 @@ def plan_cycles(
     evaluate: str | None = None,
     command: str = "servo-aware",
     chunk_size: int | None = None,
-    folder: str | None = None,
+    folder: str | os.PathLike | None = None,
     progress: Callable[[int, int, str], None] | None = None,
     progress_bar: bool = False,
 ) -> CycleBatch:
