@@ -10,7 +10,8 @@ import pytest
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.py"))
 # Figures each notebook draws (the executed notebook must hold them as PNG images, not the
 # text repr of a Figure); the simulator's figures need MuJoCo.
-FIGURES = {"quickstart": 2, "sweep_explore": 2, "tf_search": 3, "closed_loop": 2}
+FIGURES = {"quickstart": 2, "sweep_explore": 2, "tf_search": 3, "closed_loop": 2,
+           "work_cycle": 3}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -25,6 +26,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("JAXDP_TF_GRID", "24")
     monkeypatch.setenv("JAXDP_TF_N", "1")  # (the batch search reuses the compiled one)
     monkeypatch.setenv("JAXDP_LOOP_STEPS", "100")  # closed_loop: coarser plans
+    monkeypatch.setenv("JAXDP_CYCLE_STEPS", "100")  # work_cycle: a coarser move
     nb = jupytext.read(path)
     resources = {"metadata": {"path": str(tmp_path)}}
     nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources=resources).execute()
@@ -140,5 +142,22 @@ def check_closed_loop(text):
     np.testing.assert_allclose(mass, 1500.0, rtol=0.01)
 
 
+def check_work_cycle(text):
+    # the documented example over the default site (N = 100 here): ok, 5 cm kept (within the
+    # augmented Lagrangian's tolerance), the sway damped where the timed path alone leaves
+    # tens of degrees; in MuJoCo no contact
+    verdict = re.search(r"verdict: ok (\w+), collision_free (\w+), feasible (\w+)", text)
+    assert verdict and verdict.groups() == ("True", "True", "True"), text
+    clearance = numbers(text, "min clearance:")
+    assert clearance[0] >= 0.049 and clearance[-1] >= 0.049, clearance
+    assert numbers(text, "residual sway:")[0] < 0.01, text
+    assert numbers(text, "the timed path alone: residual sway")[0] > 5.0, text
+    sim = re.search(r"MuJoCo: contact steps (\d+), collision_free (\w+), diverged (\w+)", text)
+    assert sim and sim.groups() == ("0", "True", "False"), text
+    assert numbers(text, "MuJoCo min clearance:")[0] > 0.0, text
+    assert numbers(text, "MuJoCo residual sway:")[0] < 1.0, text
+
+
 CHECKS = {"quickstart": check_quickstart, "sweep_explore": check_sweep_explore,
-          "tf_search": check_tf_search, "closed_loop": check_closed_loop}
+          "tf_search": check_tf_search, "closed_loop": check_closed_loop,
+          "work_cycle": check_work_cycle}
