@@ -87,7 +87,11 @@ def test_a_sweep_killed_at_a_random_point_resumes_bit_identically(full, tmp_path
     rng = random.Random(seed)
     when = rng.randrange(N_CASES)  # signal once this many chunk files exist
     out = tmp_path / "killed"
-    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
+    # a compilation cache of its own: a process killed while JAX writes an entry (in place, not
+    # atomically) leaves it half-written, and the worker's later compilations would read it
+    cache = str(tmp_path / "compile-cache")
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1", JAXDP_CACHE_DIR=cache,
+               JAX_COMPILATION_CACHE_DIR=cache)
     # Ctrl-C raises KeyboardInterrupt in the child even where this process ignores SIGINT (a
     # background job of a non-interactive shell passes SIG_IGN on to its children)
     code = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "

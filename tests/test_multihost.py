@@ -78,9 +78,15 @@ def test_two_processes_sweep_equals_one_process(tmp_path):
                PYTHONPATH=os.pathsep.join([ROOT, *filter(None, [os.environ.get("PYTHONPATH")])]))
     port = _free_port()
     logs = [open(tmp_path / f"worker{i}.log", "w+") for i in range(PROCESSES)]
+    # each worker a compilation cache of its own: JAX writes an entry in place, not atomically,
+    # and the workers and this process compile the same programs at the same time
+    caches = [str(tmp_path / f"compile-cache{i}") for i in range(PROCESSES)]
     workers = [subprocess.Popen([sys.executable, WORKER, str(port), str(i), str(PROCESSES),
-                                 str(tmp_path)], env=env, cwd=ROOT, stdout=logs[i],
-                                stderr=subprocess.STDOUT) for i in range(PROCESSES)]
+                                 str(tmp_path)],
+                                env=dict(env, JAXDP_CACHE_DIR=caches[i],
+                                         JAX_COMPILATION_CACHE_DIR=caches[i]),
+                                cwd=ROOT, stdout=logs[i], stderr=subprocess.STDOUT)
+               for i in range(PROCESSES)]
     try:
         # The single-process sweep, on one device, while the workers run.
         one = run_sweep(settings(), str(tmp_path / "one"), progress=False,
