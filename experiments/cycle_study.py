@@ -54,7 +54,7 @@ from jaxdp.cycle import (  # noqa: E402
     random_cycles,
     summarize_cycles,
 )
-from jaxdp.limits import ACTUATORS, CONSTRAINT_NAMES, RESIDUAL_SWAY, SWAY, TERMINAL  # noqa: E402
+from jaxdp.cycle.batch import failure_reason  # noqa: E402
 from jaxdp.metrics import Check, resimulate  # noqa: E402
 from jaxdp.search import time_bounds  # noqa: E402
 from jaxdp.validation import SettingError  # noqa: E402
@@ -72,25 +72,6 @@ def sites():
     return [("default", base), ("tall stake row", tall)]
 
 
-def first_reason(move) -> str:
-    """The first of `FAILURE_REASONS` a planned move has, "" when ok (as `plan_cycles`)."""
-    if move.ok:
-        return ""
-    if not move.finite:
-        return "not finite"
-    if not move.collision_free:
-        return "collision"
-    if not move.feasible:
-        return "infeasible"
-    missed = {n for n, v in zip(CONSTRAINT_NAMES, move.constraints) if not v <= 0}
-    for group, reason in ((ACTUATORS, "limits exceeded"),
-                          (RESIDUAL_SWAY, "residual sway above tolerance"),
-                          (SWAY, "sway above max_sway_deg"), (TERMINAL, "goal missed")):
-        if missed & set(CONSTRAINT_NAMES[group]):
-            return reason
-    return "not finite"
-
-
 def plan_case(site, pick, drop, steps, check, tf=None):
     """(move or None, reason, detail, path seconds): one `plan_cycle`, failures recorded."""
     try:
@@ -101,7 +82,7 @@ def plan_case(site, pick, drop, steps, check, tf=None):
     except SettingError as e:
         reason = "out of reach" if "out of the crane's reach" in e.message else "pose not clear"
         return None, reason, e.message, math.nan
-    return move, first_reason(move), "; ".join(move.reasons), move.path_seconds
+    return move, failure_reason(move), "; ".join(move.reasons), move.path_seconds
 
 
 def quintic_reference_deg(move, check) -> float:

@@ -90,7 +90,7 @@ def test_each_case_is_plan_cycles_move_and_compiles_once(cases, planned):
         for name in ("min_clearance_m", "tf", "residual_sway_deg"):
             assert getattr(batch, name)[i] == pytest.approx(getattr(move, name), rel=1e-9,
                                                             abs=1e-12), name
-        assert batch.reason[i] == ("" if move.ok else CB._first_reason(move))
+        assert batch.reason[i] == ("" if move.ok else CB.failure_reason(move))
     # the same moves with each one's own check (1 ms steps for its tf) agree closely
     own = CM.plan_cycle(SITE, cases.pick[0], cases.drop[0], P, steps=N)
     assert batch.residual_sway_deg[0] == pytest.approx(own.residual_sway_deg, rel=1e-3,

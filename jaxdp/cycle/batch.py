@@ -245,7 +245,7 @@ def _cases(cases) -> CycleCases:
     return CycleCases(pick, drop)
 
 
-def _first_reason(move: CycleMove) -> str:
+def failure_reason(move: CycleMove) -> str:
     """The first of `FAILURE_REASONS` a planned move has, "" when ok."""
     if move.ok:
         return ""
@@ -498,7 +498,7 @@ def _plans(cases, routes, index, site, params, s, check, simulate, tell) -> dict
                 "ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
                 "residual_sway_deg", "plan_seconds")})
             row.update(seconds=row["seconds"] + time.perf_counter() - t0,
-                       reason=_first_reason(move), detail="; ".join(move.reasons))
+                       reason=failure_reason(move), detail="; ".join(move.reasons))
             if simulate and move.finite:
                 row.update(_simulated(move, site, params, s, *simulate))
         rows.append(row)
