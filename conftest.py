@@ -13,12 +13,13 @@ import tempfile
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
 # A persistent compilation cache (a folder in the temporary directory, kept between runs) for
-# each xdist worker, shared by its docstring examples and the command lines and notebooks its
-# tests start as subprocesses (they would otherwise compile the same planner again and again);
-# never the user's cache folder. One folder a worker, not one for all: JAX writes an entry in
-# place, not atomically, so a worker could read another's half-written entry (a worker crashed
-# deserializing one). Results do not depend on it: a cached program is the program.
-# tests/test_cli.py tests the command line's own cache in a folder of its own.
+# each xdist worker, for the command lines and notebooks its tests start as subprocesses (they
+# would otherwise compile the same planner again and again); never the user's cache folder. One
+# folder a worker, not one for all: JAX writes an entry in place, not atomically. The test
+# processes themselves do not use it (below): twice in fresh-clone runs an xdist worker
+# segfaulted inside JAX while reading an entry back, in a different test each time, and a
+# crashed worker fails whatever test it was running. Results do not depend on the cache: a
+# cached program is the program. tests/test_cli.py tests the command line's own cache.
 TEST_COMPILE_CACHE = os.environ.setdefault(
     "JAXDP_CACHE_DIR",
     os.path.join(tempfile.gettempdir(), f"jaxdp-test-compile-cache-{os.getuid()}"))
@@ -33,3 +34,6 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+# in this process only (subprocesses read the environment above): no persistent cache, even
+# where a test calls the command line's main(), which points JAX at $JAXDP_CACHE_DIR
+jax.config.update("jax_enable_compilation_cache", False)
