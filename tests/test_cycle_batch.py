@@ -6,7 +6,8 @@ recorded failure while the others are planned, a batch interrupted in either sta
 from its chunks to the batch never interrupted, damaged or foreign chunk files are named and
 computed again, the MuJoCo evaluation is simulate_on_site of each plan, the command's files
 and JSON agree with the library, an interrupted command resumes to the same table, other
-settings on its folder and bad flags exit 2 naming them."""
+settings on its folder and bad flags exit 2 naming them; with path_tol (--path-tol) each case
+is plan_cycle's path-following move, and a bad tolerance is refused before any work."""
 
 import csv
 import json
@@ -217,6 +218,8 @@ def test_the_command_resumes_an_interrupted_sweep_and_refuses_other_settings(
     (["--cycles", "2", "--chunk-size", "auto"], "--chunk-size"),
     (["--cycles", "2", "--chunk-size", "0"], "--chunk-size"),
     (["--cycles", "2", "--site", "/nonexistent/site.json"], "--site"),
+    (["--cycles", "2", "--path-tol", "0"], "--path-tol"),
+    (["--n", "2", "--path-tol", "0.05"], "--path-tol"),
 ])
 def test_bad_flags_exit_2_naming_the_flag(argv, flag, tmp_path, capsys):
     rc = cli.main(["sweep", *argv, "--out", str(tmp_path / "o"), "--quiet"])
@@ -334,3 +337,79 @@ def test_the_mujoco_evaluation_is_simulate_on_site_of_each_plan(cases, planned):
         sim.residual_sway_deg[ran].max())
     assert s["sim_residual_sway_deg"]["p50"] == pytest.approx(
         np.median(sim.residual_sway_deg[ran]))
+
+
+#: The path-following variant's tolerance (tests/test_cycle_move.py's): it binds on both of
+#: the command's cases, whose plans stray 0.07-0.08 [rad, m] from their paths without it.
+PATH_TOL = 0.03
+
+#: The command's two cases with --path-tol, in one chunk, not executed in MuJoCo.
+FOLLOWING = ["sweep", "--cycles", "2", "--seed", str(SEED), "--steps", str(N), "--path-tol",
+             str(PATH_TOL), "--no-progress", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def following():
+    """The command's two cases (and its paths' seed) planned with path_tol."""
+    return CB.plan_cycles(CB.random_cycles(2, SEED, SITE), SITE, P, steps=N, path_tol=PATH_TOL,
+                          path_config=jaxdp.cycle.PathConfig(seed=SEED))
+
+
+def test_path_following_cases_are_plan_cycles_moves_with_path_tol(following):
+    """Case i of plan_cycles(path_tol=) is plan_cycle(path_tol=) of its points with the
+    batch's check: the same verdict, and tf, clearance and residual sway to float64's
+    rounding; each plan keeps within the tolerance of its path."""
+    check = jaxdp.Check.with_step(1e-3, float(np.nanmax(following.tf)), N)
+    cases = following.cases
+    for i in range(2):
+        move = CM.plan_cycle(SITE, cases.pick[i], cases.drop[i], P, steps=N, check=check,
+                             path_tol=PATH_TOL, path_config=jaxdp.cycle.PathConfig(seed=SEED))
+        assert move.path_tol == PATH_TOL and move.path_deviation <= PATH_TOL
+        for name in ("ok", "finite", "collision_free", "feasible"):
+            assert getattr(following, name)[i] == getattr(move, name), name
+        for name in ("min_clearance_m", "tf", "residual_sway_deg"):
+            assert getattr(following, name)[i] == pytest.approx(getattr(move, name), rel=1e-9,
+                                                                abs=1e-12), name
+        assert following.reason[i] == CB.failure_reason(move)
+        assert following.detail[i] == "; ".join(move.reasons)
+
+
+def test_the_command_follows_the_paths_and_refuses_another_path_tol(following, command_run,
+                                                                    tmp_path, capsys):
+    """--path-tol: the command's table is the library's batch with path_tol, which differs from
+    the sweep without it (the same cases, paths and tf; the tube binds); its folder refuses
+    the same sweep without --path-tol or with another, and the folder of a sweep without it
+    refuses --path-tol, exit 2 naming path_tol_m."""
+    done, plain = command_run
+    out, js = tmp_path / "following", tmp_path / "f.json"
+    assert cli.main(FOLLOWING + ["--out", str(out), "--json", str(js)]) == 0
+    s = json.loads(js.read_text())
+    assert s["settings"]["path_tol_m"] == PATH_TOL and plain["settings"]["path_tol_m"] is None
+    assert s["ok"] == following.summary["ok"]
+    with np.load(out / "cycles.npz") as z, np.load(done / "cycles.npz") as free:
+        np.testing.assert_array_equal(z["ok"], following.ok)
+        for name in ("tf", "min_clearance_m", "residual_sway_deg"):
+            np.testing.assert_allclose(z[name], getattr(following, name), rtol=1e-9,
+                                       err_msg=name)
+        np.testing.assert_array_equal(z["tf"], free["tf"])
+        assert np.all(np.abs(z["min_clearance_m"] - free["min_clearance_m"]) > 1e-3)
+    capsys.readouterr()
+    without = [a for a in FOLLOWING if a not in ("--path-tol", str(PATH_TOL))]
+    other = [a if a != str(PATH_TOL) else "0.05" for a in FOLLOWING]
+    for argv, folder in ((without, out), (other, out),
+                         (COMMAND + ["--path-tol", str(PATH_TOL)], done)):
+        assert cli.main(argv + ["--out", str(folder)]) == 2
+        err = capsys.readouterr().err
+        assert f"{folder / SC.CHUNK_FOLDER} holds a sweep with other settings (" in err, err
+        assert "path_tol_m" in err.split("differ")[0], err
+
+
+@pytest.mark.parametrize("tol", [0.0, -0.01, float("nan")])
+def test_a_bad_path_tol_is_refused_before_any_work(tol, tmp_path):
+    folder = tmp_path / "chunks"
+    with pytest.raises(validation.SettingError) as e:
+        CB.plan_cycles(CB.random_cycles(2, SEED, SITE), SITE, P, steps=N, path_tol=tol,
+                       folder=folder)
+    assert e.value.name == "path_tol"
+    assert e.value.message.startswith("path_tol must be a finite number > 0, got "), e.value
+    assert not folder.exists()

@@ -79,8 +79,8 @@ def add_parser(sub) -> None:
                        help="sweep N random work-cycle moves instead (jaxdp.cycle.random_cycles: "
                        "a pick on a log pile, a drop in the load space; jaxdp.cycle.plan_cycles), "
                        ">= 1, in chunks of --chunk-size cases (default 8), resumable; with --site, "
-                       "--clearance, --payload-range, --steps, --seed, --evaluate mujoco, "
-                       "--command and the output flags only")
+                       "--clearance, --path-tol, --payload-range, --steps, --seed, --evaluate "
+                       "mujoco, --command and the output flags only")
     w.add_argument("--seed", type=int, default=0,
                    help="scenario seed (default 0); with --cycles also the paths' seed")
     w.add_argument("--method", default=defaults.method, choices=METHODS,
@@ -154,6 +154,11 @@ def add_parser(sub) -> None:
     c.add_argument("--clearance", type=float, default=0.05, metavar="M",
                    help="distance every body keeps from every obstacle at every step [m], >= 0 "
                    "(default 0.05)")
+    c.add_argument("--path-tol", type=float, default=None, metavar="M",
+                   help="the path-following variant (as jaxdp cycle's): at every step each "
+                   "move's joints keep within M of its global path's polyline (Euclidean in "
+                   "joint space [rad, m]), > 0 (default: free to leave the path wherever the "
+                   "clearance allows)")
     w.add_argument("--tolerance-deg", type=float, default=0.5, metavar="DEG",
                    help="a case is ok when its residual sway (max |th5|, |th6| over the 6 s "
                    "after tf, on the equations) is at most this [deg], > 0 (default 0.5), its "

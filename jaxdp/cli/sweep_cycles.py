@@ -29,7 +29,7 @@ MANEUVER_ONLY = ("--method", "--passes", "--solver", "--dtype", "--tf-range",
                  "--sensor-noise", "--latency", "--tolerance-deg")
 
 #: The sweep's flags that only work cycles (--cycles) use: refused with --n.
-CYCLE_ONLY = ("--site", "--clearance")
+CYCLE_ONLY = ("--site", "--clearance", "--path-tol")
 
 #: Flags of both kinds whose default differs between them (noted when given).
 SIZED_BY_KIND = ("--chunk-size",)
@@ -100,7 +100,7 @@ def run_cycles(args) -> int:
     into --out (resumed from the chunks there) and written."""
     from .._version import __version__
     from ..cycle.batch import _fingerprint, plan_cycles, random_cycles
-    from ..cycle.move import _payload_range
+    from ..cycle.move import _payload_range, _tolerance
     from ..cycle.path import PathConfig
     from ..fleet.sweep import _only_sweep_in, _read_meta, _refuse_other_settings, settings_hash
     from ..io import remove_temporaries, write_json_atomic
@@ -115,6 +115,7 @@ def run_cycles(args) -> int:
     steps = integer("steps", args.steps, 2)
     number("clearance", args.clearance, at_least=0, unit="m")
     _payload_range(args.payload_range)
+    path_tol = _tolerance("path_tol", args.path_tol)
     evaluate, command = _evaluation(args)
     chunk = _chunk_size(args)
     out = cli_args.check_outputs(args, "sweep-cycles", args.out or os.path.join(
@@ -129,6 +130,8 @@ def run_cycles(args) -> int:
                 "payload_range_kg": (None if args.payload_range is None
                                      else [float(v) for v in args.payload_range]),
                 "evaluate": evaluate, "command": command, "chunk_size": chunk}
+    if path_tol is not None:  # recorded only when given: a sweep recorded without it resumes
+        settings["path_tol_m"] = path_tol
     meta = {"kind": "cycles", "settings": settings, "chunk": chunk, "n_chunks": -(-n // chunk),
             "jaxdp_version": __version__}
     meta["settings_hash"] = settings_hash(meta)
@@ -150,14 +153,14 @@ def run_cycles(args) -> int:
                 write_json_atomic(os.path.join(chunks, "meta.json"), meta)
             return plan_cycles(cases, site, payload_range=args.payload_range,
                                clearance=args.clearance, steps=steps, path_config=path_config,
-                               evaluate=evaluate, command=command or "servo-aware",
-                               chunk_size=chunk, folder=chunks,
+                               path_tol=path_tol, evaluate=evaluate,
+                               command=command or "servo-aware", chunk_size=chunk, folder=chunks,
                                progress_bar=not args.no_progress)
 
     batch, code = run_resumable(sweep, out)
     if code is not None:
         return code
-    summary = cycles_summary(batch, settings, args)
+    summary = cycles_summary(batch, {**settings, "path_tol_m": path_tol}, args)
     summary["files"] = write_cycle_files(out, batch, summary)
     return emit(args, summary, format_cycles_table)
 
@@ -226,7 +229,9 @@ def format_cycles_table(s: dict) -> str:
     reasons = ", ".join(f"{k}: {v}" for k, v in s["failure_reasons"].items() if v) or "none"
     lines = [
         f"jaxdp sweep: {s['n']} work cycles (seed {st['seed']}) over the {st['site']} site, "
-        f"N = {st['steps']}, clearance {st['clearance_m']:g} m, on {s['device']}",
+        f"N = {st['steps']}, clearance {st['clearance_m']:g} m"
+        + ("" if st.get("path_tol_m") is None else f", path-following within "
+           f"{st['path_tol_m']:g} [rad, m]") + f", on {s['device']}",
         f"ok: {s['ok']} of {s['n']} (collision-free, feasible, within the limits, residual "
         f"sway <= {s['limits']['residual_sway_deg']:g} deg); failures: {s['failures']} "
         f"({reasons})" + (f", first cases {s['failed_cases'][:8]}" if s["failures"] else ""),

@@ -277,6 +277,7 @@ def plan_cycles(
     path_config: PathConfig = PathConfig(),
     al: ALConfig = ALConfig(),
     bounds: SafetyBounds = SafetyBounds(),
+    path_tol: float | None = None,
     evaluate: str | None = None,
     command: str = "servo-aware",
     chunk_size: int | None = None,
@@ -297,6 +298,9 @@ def plan_cycles(
       cases: the pick and drop points (`CycleCases`, (n, 3) each).
       site, params, payload_range, payload_samples: as `plan_cycle`'s.
       clearance, steps, tf, path_config, al, bounds: as `plan_cycle`'s.
+      path_tol: the path-following variant, as `plan_cycle`'s: every case's joints keep
+        within this of its own global path's polyline at every step [rad, m], > 0 (part of
+        the run's identity with `folder`); None (default): free to leave the path.
       evaluate: "mujoco": execute each finite plan on the site in C MuJoCo
         (`jaxdp.simulator.simulate_on_site` on `params`, the path's body radii, a 6 s hold
         after tf; `CycleBatch.simulation`); None (default): not.
@@ -318,8 +322,8 @@ def plan_cycles(
     Returns:
       `CycleBatch`: per-case arrays and the summary (with `folder`, its ``chunks`` entry says
       how many chunks of each stage were read back). Case i equals ``plan_cycle(site,
-      cases.pick[i], cases.drop[i], ..., check=Check.with_step(1e-3, max(tf), steps))``, tf
-      over the cases with a route, whatever the chunking.
+      cases.pick[i], cases.drop[i], ..., path_tol=path_tol, check=Check.with_step(1e-3,
+      max(tf), steps))``, tf over the cases with a route, whatever the chunking.
 
     Examples:
       >>> from jaxdp.cycle import default_site, plan_cycles, random_cycles
@@ -330,7 +334,7 @@ def plan_cycles(
     """
     cases = _cases(cases)
     s = _settings(site, params, payload_range, payload_samples, clearance, steps, tf,
-                  path_config, al, bounds, None)
+                  path_config, al, bounds, None, path_tol=path_tol)
     n = len(cases.pick)
     if evaluate is not None:
         from ..simulator.feedforward import COMMANDS

@@ -269,10 +269,10 @@ def _refuse_other_settings(old: dict, meta: dict, out_dir: str) -> None:
         return
     new, was = meta["settings"], old.get("settings", {})
     diff = []
-    for k in new:
-        if isinstance(new[k], dict) and isinstance(was.get(k), dict):
-            diff += [f for f in new[k] if was[k].get(f) != new[k][f]]
-        elif was.get(k) != new[k]:
+    for k in {**was, **new}:  # a setting recorded on one side only differs too
+        if isinstance(new.get(k), dict) and isinstance(was.get(k), dict):
+            diff += [f for f in {**was[k], **new[k]} if was[k].get(f) != new[k].get(f)]
+        elif was.get(k) != new.get(k):
             diff.append(k)
     raise SweepMismatch(
         f"--out {out_dir} holds a sweep with other settings ({', '.join(sorted(diff)) or 'chunk'}"
