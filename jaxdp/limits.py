@@ -28,7 +28,10 @@ The joints' position ranges (`CraneParams.joint_lower` .. `joint_upper`) are a r
 own, not among the 13: `joint_range_values` normalizes a pose's distance past either end by
 the range's half-span (the form the constrained planner, `jaxdp.planning.constrained`, keeps
 <= 0 at every step), and `joint_range_use` judges a plan's whole motion with it, exactly: under
-held inputs each joint is a parabola within a step (`joint_extremes`).
+held inputs each joint is a parabola within a step (`joint_extremes`). A plan whose joints
+leave their ranges is neither feasible nor ok where a verdict judges them (`jaxdp plan`,
+`jaxdp evaluate`, `jaxdp.plan_cycle`), with one reason for each joint past its range
+(`joint_range_reasons`); `LimitReport` itself holds the 13 constraints only.
 
 The maxima are not differentiable where the maximizing sample changes. `soft_abs_max` is a
 log-sum-exp surrogate with a one-sided, bounded bias (max |v| <= soft <= max |v| + T log(2 n));
@@ -48,7 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from . import validation
+from . import units, validation
 from .integrate import simulate_hold
 from .metrics import HOLD_TIME, Check, Metrics, Trajectory, resimulate
 from .model import state
@@ -76,6 +79,7 @@ __all__ = [
     "joint_range_values",
     "joint_extremes",
     "joint_range_use",
+    "joint_range_reasons",
 ]
 
 _DEG = math.pi / 180.0
@@ -389,3 +393,25 @@ def joint_range_use(
     q_min, q_max = joint_extremes(xs, us, h)
     g = jnp.maximum(joint_range_values(q_max, params), joint_range_values(q_min, params))
     return jnp.maximum(g[:4], g[4:])
+
+
+def joint_range_reasons(use: Float[ArrayLike, " 4"], params: CraneParams) -> tuple[str, ...]:
+    """The verdict's reasons for the joints past their ranges: for each joint whose
+    `joint_range_use` entry is not <= 0, its `JOINT_RANGE_NAMES` entry and how far past the
+    range it went, in degrees or metres (``"joint range d4 exceeded by 0.0101 m"``; ``"joint
+    range th2 not finite"``). Empty when every joint keeps within its range.
+
+    Args:
+      use: `joint_range_use` of a plan, shape (4,) (concrete values).
+      params: the crane whose ranges it was judged against (their half-spans scale it back).
+    """
+    use = np.asarray(use, float).reshape(4)
+    half = (np.asarray(params.joint_upper, float) - np.asarray(params.joint_lower, float)) / 2
+    past = use * half * units.joint_scale()
+    out = []
+    for j, (name, g, amount) in enumerate(zip(JOINT_RANGE_NAMES, use, past)):
+        if g <= 0:
+            continue
+        out.append(f"{name} exceeded by {amount:.3g} {units.joint_unit(j)}"
+                   if math.isfinite(amount) else f"{name} not finite")
+    return tuple(out)

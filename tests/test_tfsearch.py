@@ -276,7 +276,8 @@ def test_cli_plan_reports_feasibility(tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert s["ok"] is s["feasible"] is True and s["feasibility"]["violated"]["dp"] == []
     assert s["verdict"] == {"ok": True, "finite": True, "valid": True, "converged": True,
-                            "feasible": True, "residual_sway_ok": True, "sway_ok": True,
+                            "feasible": True, "within_joint_ranges": True,
+                            "residual_sway_ok": True, "sway_ok": True,
                             "terminal_error_ok": True, "reasons": []}
     # the quintic's slew at 1.875 * 45 / 3.5 deg/s of its 30 deg/s limit
     assert s["feasibility"]["limit_use"]["velocity"]["quintic"]["th1"] == pytest.approx(

@@ -1,5 +1,7 @@
-"""Verdicts that say what is true of the result: converged, valid, feasible, ok, the batch
-status and the statistics over every case."""
+"""Verdicts that say what is true of the result: converged, valid, feasible, ok, the joint
+ranges in `jaxdp plan`'s verdict, the batch status and the statistics over every case."""
+
+import json
 
 import jax
 import jax.numpy as jnp
@@ -7,9 +9,11 @@ import numpy as np
 import pytest
 
 import jaxdp
+from jaxdp import cli
+from jaxdp.cli.plan import format_table
 from jaxdp.fleet import STATUS, BatchResult, Scenarios, summarize
 from jaxdp.fleet.batch import case_status, chunk_planner
-from jaxdp.limits import CONSTRAINT_NAMES, SafetyBounds
+from jaxdp.limits import CONSTRAINT_NAMES, SafetyBounds, joint_extremes, joint_range_reasons
 from jaxdp.model.validity import physically_valid, validate_params, violations
 
 jax.config.update("jax_enable_x64", True)
@@ -71,6 +75,62 @@ def test_feasible_is_the_limits_and_ok_every_tolerance():
     slow = P._replace(velocity_limit=(0.5 * float(rep.peak_velocity[0]),) + P.velocity_limit[1:])
     r3 = jaxdp.check_plan(p.us, B, slow, check=check)
     assert not bool(r3.feasible) and not bool(r3.ok)
+
+
+def test_joint_range_reasons_name_the_joint_and_how_far_past_its_range():
+    # joint_range_use's entries are fractions of each range's half-span: the lift's is 65 deg
+    use = np.array([-0.5, 0.01, 0.0, np.nan])
+    assert joint_range_reasons(use, P) == ("joint range th2 exceeded by 0.65 deg",
+                                           "joint range d4 not finite")
+    narrow = P._replace(joint_lower=P.joint_lower[:3] + (0.5,))  # the telescope 0.5-2.5 m
+    assert joint_range_reasons(np.array([0.0, -1.0, -0.2, 0.02]), narrow) == (
+        "joint range d4 exceeded by 0.02 m",)
+    assert joint_range_reasons(np.zeros(4), P) == ()  # on a range's end is within it
+
+
+#: B's goal pose with the telescope fully in (d4 = 0, its range's end) and maneuver C's sway
+#: (Table III) to damp in place: the DP plan pulls the telescope about 1 cm past its end.
+AT_THE_END = ["--maneuver", "C", "--q0=45,35,-93,0", "--qf=45,35,-93,0"]
+
+
+def _plan_command(argv, capsys):
+    """`jaxdp plan` at ITER's N, its exit code and JSON summary."""
+    rc = cli.main(["plan", *argv, "--steps", str(ITER.steps), "--no-files", "--json", "-",
+                   "--quiet"])
+    return rc, json.loads(capsys.readouterr().out)
+
+
+def test_jaxdp_plan_fails_a_plan_that_leaves_a_joint_range(capsys):
+    """Within the actuator limits and every tolerance, the plan whose telescope passes its end
+    is neither feasible nor ok (exit 3), its reason naming d4 and how far past it went over
+    [0, tf]: the library plan's exact least extension (joint_extremes); the quintic, standing
+    on the end, is within. The paper's A, B and C stay ok."""
+    rc, s = _plan_command(AT_THE_END, capsys)
+    v = s["verdict"]
+    assert rc == 3 and s["ok"] is False and v["ok"] is False
+    assert v["within_joint_ranges"] is False and v["feasible"] is False
+    assert s["feasible"] is False and s["feasibility"]["dp"] is False
+    assert s["feasibility"]["ok"]["dp"] is False
+    assert v["finite"] and v["residual_sway_ok"] and v["sway_ok"] and v["terminal_error_ok"]
+    q = jnp.asarray(np.r_[np.radians([45.0, 35.0, -93.0]), 0.0])
+    p = jaxdp.plan(jaxdp.Maneuver(q, q, jnp.asarray(3.5), C.sway0), P,
+                   jaxdp.PlannerConfig(steps=ITER.steps))
+    past = -float(joint_extremes(p.xs, p.us, p.h)[0][3])  # below d4's lower end, 0 m
+    assert past > 5e-3
+    half = (P.joint_upper[3] - P.joint_lower[3]) / 2
+    assert s["feasibility"]["joint_range"]["dp"]["d4"] == pytest.approx(past / half, rel=1e-6)
+    assert v["reasons"] == s["feasibility"]["violated"]["dp"] == [
+        f"joint range d4 exceeded by {past:.3g} m"]
+    assert all(g <= 0 for g in s["feasibility"]["joint_range"]["quintic"].values())
+    assert s["feasibility"]["quintic"] is True
+    table = format_table(s)
+    assert "verdict: NOT ok (joint range d4 exceeded by" in table
+    assert "limits, dp: NOT feasible (joint range d4 exceeded by" in table
+    for name in "ABC":
+        rc, s = _plan_command(["--maneuver", name], capsys)
+        assert rc == 0 and s["ok"] is True and s["verdict"]["within_joint_ranges"] is True, name
+        assert s["verdict"]["reasons"] == [] and s["feasible"] is True, name
+        assert max(s["feasibility"]["joint_range"]["dp"].values()) <= 0, name
 
 
 def _stack(*ms):

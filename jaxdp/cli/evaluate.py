@@ -72,8 +72,9 @@ the mpc's estimate. JSON adds controller {kind, sensor_noise_deg, ...,
 payload_estimate_kg} and shaper {residual_sway_deg, ratio, tf_s}.
 
 The verdict (ok, verdict {...}) judges what the simulator measured: the DP
-plan within the actuator limits and the goal tolerance on the equations, and
-its residual sway in the simulator within the tolerance (0.5 deg).
+plan within the actuator limits, the joint ranges and the goal tolerance on the
+equations, and its residual sway in the simulator within the tolerance (0.5
+deg).
 
 exit codes: 0 the DP plan's result is ok; 3 it is finite and written but not
   ok (verdict.reasons); 1 a plan that is not finite or a simulation that

@@ -2,8 +2,10 @@
 
 Both plans are judged on the nonlinear model with the library's standard check
 (`jaxdp.metrics.resimulate`, RK4 steps of at most 1 ms), so numbers are comparable across N
-and discretizations; the files are the trajectory (npz + CSV, `jaxdp.io`), a figure of the
-sway and the joints (`jaxdp.plotting`) and the JSON summary.
+and discretizations, and their joints against the crane's joint ranges over [0, tf], exactly
+(`jaxdp.limits.joint_range_use`: a plan that leaves a range is neither feasible nor ok); the
+files are the trajectory (npz + CSV, `jaxdp.io`), a figure of the sway and the joints
+(`jaxdp.plotting`) and the JSON summary.
 """
 
 from __future__ import annotations
@@ -58,12 +60,16 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   (dp / quintic), peak_velocity {quintic, dp: {th1_deg_s, th2_deg_s, th3_deg_s,
   d4_m_s}}, peak_acceleration {.._deg_s2, d4_m_s2}, terminal_joint_error
   {.._deg, d4_m}, terminal_joint_rate {.._deg_s, d4_m_s}, ok (the verdict: the DP
-  plan finite, within the actuator limits, residual sway <= --threshold, sway <=
-  --max-sway if given, goal reached within the terminal tolerance), verdict {ok,
-  finite, valid, converged, feasible, residual_sway_ok, sway_ok,
-  terminal_error_ok, reasons (the bounds missed)}, feasible (the DP plan within
-  the actuator limits), feasibility {quintic, dp, ok {quintic, dp}, violated {quintic, dp},
+  plan finite, within the actuator limits and the joint ranges, residual sway <=
+  --threshold, sway <= --max-sway if given, goal reached within the terminal
+  tolerance), verdict {ok, finite, valid, converged, feasible,
+  within_joint_ranges, residual_sway_ok, sway_ok, terminal_error_ok, reasons (the
+  bounds missed; a joint past its range as "joint range d4 exceeded by 0.0101
+  m")}, feasible (the DP plan within the actuator limits and the joint ranges),
+  feasibility {quintic, dp, ok {quintic, dp}, violated {quintic, dp},
   limit_use {velocity, acceleration} {quintic, dp: {th1, .., d4}} (peak / limit),
+  joint_range {quintic, dp: {th1, .., d4}} (how far each joint goes past its range
+  over [0, tf], a fraction of the range's half-span, <= 0 within),
   peak_sway_deg}, limits {velocity_limit, acceleration_limit, terminal_tol
   (per joint, units in the keys), residual_sway_deg, max_sway_deg}, iterations,
   converged, cost, terminal_state_error, plan_seconds (second call of the jitted
@@ -187,6 +193,15 @@ def _judge_both(us, quintic_us, m, params, check, steps, bounds):
     return metrics, trajectory, reports
 
 
+@jax.jit
+def _joint_ranges(us, xs, h, params):
+    """How far the quintic's (0) and the plan's (1) joints go past their ranges over [0, tf],
+    exactly (`jaxdp.limits.joint_range_use`), shape (2, 4), as a 1-tuple."""
+    from ..limits import joint_range_use
+
+    return (jax.vmap(lambda u, x: joint_range_use(x, u, h, params))(us, xs),)
+
+
 @functools.partial(jax.jit, static_argnames=("check",))
 def _judge_payloads(us, quintic_us, m, params, masses, check):
     """Residual sway (2, M, 2) [rad] of the quintic (0) and the plan (1) with each payload
@@ -305,7 +320,7 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     `shaped`: the input-shaping baseline (`shaped_baseline`), judged beside the quintic (the
     "shaper" block)."""
     from .._version import __version__
-    from ..limits import CONSTRAINT_NAMES, LimitReport, SafetyBounds
+    from ..limits import CONSTRAINT_NAMES, LimitReport, SafetyBounds, joint_range_reasons
     from ..metrics import Check, Metrics, Trajectory
     from ..model.maneuvers import MANEUVERS
     from ..planning import planner
@@ -346,6 +361,11 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     for i, label in ((1, "DP plan"), (0, "quintic")):
         if not bool(metrics.finite[i]):
             raise PlanFailed(f"the simulation of the {label} is not finite for {where}")
+    # the joints against their ranges over [0, tf], exactly (a max over each trajectory)
+    ranges = np.asarray(compiled.call(
+        "joint-ranges", _joint_ranges, (jnp.stack([q_us, p.us]), jnp.stack([q_xs, p.xs]), p.h,
+                                        params), (), cache)[0])
+    within = np.all(ranges <= 0, axis=1)
 
     def pair(field, order):
         v = getattr(metrics, field)
@@ -359,15 +379,19 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
                   for i, label in enumerate(labels)}
            for kind, sl in (("velocity", slice(0, 4)), ("acceleration", slice(4, 8)))}
     feasibility = {
-        "quintic": bool(reports.feasible[0]),
-        "dp": bool(reports.feasible[1]),
-        "ok": {label: bool(reports.ok[i]) for i, label in enumerate(labels)},
+        "quintic": bool(reports.feasible[0] and within[0]),
+        "dp": bool(reports.feasible[1] and within[1]),
+        "ok": {label: bool(reports.ok[i] and within[i]) for i, label in enumerate(labels)},
         "violated": {label: [n for n, g in zip(CONSTRAINT_NAMES, reports.constraints[i])
-                             if not g <= 0] for i, label in enumerate(labels)},
+                             if not g <= 0] + list(joint_range_reasons(ranges[i], params))
+                     for i, label in enumerate(labels)},
         "limit_use": use,
+        "joint_range": {label: dict(zip(JOINT_NAMES, ranges[i].tolist()))
+                        for i, label in enumerate(labels)},
         "peak_sway_deg": {label: (reports.peak_sway[i] * units.DEG_PER_RAD).tolist()
                           for i, label in enumerate(labels)},
     }
+    verdict = verdict_json(p, reports.constraints[1], bool(reports.ok[1]), ranges[1], params)
     summary = {
         "command": "plan",
         "maneuver": {
@@ -395,8 +419,8 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
         "peak_acceleration": pair("peak_acceleration", "acceleration"),
         "terminal_joint_error": pair("terminal_joint_error", "position"),
         "terminal_joint_rate": pair("terminal_joint_rate", "rate"),
-        "ok": bool(reports.ok[1]),
-        "verdict": verdict_json(p, reports.constraints[1], bool(reports.ok[1])),
+        "ok": verdict["ok"],
+        "verdict": verdict,
         "feasible": feasibility["dp"],
         "feasibility": feasibility,
         "limits": limits_json(params, bounds),
@@ -566,7 +590,7 @@ def _robust_lines(r: dict) -> list[str]:
 
 
 def _feasibility_lines(s: dict) -> list[str]:
-    from ..limits import ACTUATORS, CONSTRAINT_NAMES
+    from ..limits import ACTUATORS, CONSTRAINT_NAMES, JOINT_RANGE_NAMES
 
     f, lim = s["feasibility"], s["limits"]
     bound = f"residual sway <= {lim['residual_sway_deg']:g} deg"
@@ -574,7 +598,8 @@ def _feasibility_lines(s: dict) -> list[str]:
         bound += f", sway <= {lim['max_sway_deg']:g} deg"
     lines = []
     for label in ("dp", "quintic"):
-        v = [n for n in f["violated"][label] if n in CONSTRAINT_NAMES[ACTUATORS]]
+        v = [n for n in f["violated"][label] if n in CONSTRAINT_NAMES[ACTUATORS]
+             or n.startswith(JOINT_RANGE_NAMES)]
         state = "feasible" if f[label] else "NOT feasible (" + ", ".join(v) + ")"
         vel, acc = f["limit_use"]["velocity"][label], f["limit_use"]["acceleration"][label]
         jv, ja = max(vel, key=vel.__getitem__), max(acc, key=acc.__getitem__)

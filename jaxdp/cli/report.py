@@ -1,7 +1,8 @@
 """What the commands print and write: the JSON summary, the tables, the verdict, the error line.
 
 Exit codes, the same for every command: `EXIT_OK` 0, every result ok (`jaxdp.limits`: finite,
-within the actuator limits and the sway and goal tolerances); `EXIT_FAILED` 1, a plan or
+within the actuator limits and the sway and goal tolerances; ``plan``, ``evaluate`` and
+``cycle`` judge the joint ranges too); `EXIT_FAILED` 1, a plan or
 simulation that is not finite; `EXIT_USAGE` 2, bad input (argparse errors and values out of
 range, reported as ``jaxdp: error: <message>`` naming the flag, before any work);
 `EXIT_NOT_OK` 3, the results are finite and written, but one is not ok (the summary's
@@ -27,27 +28,48 @@ class PlanFailed(RuntimeError):
     """The plan or its evaluation is not finite (exit code 1)."""
 
 
-def verdict_json(plan, constraints, ok: bool) -> dict:
+def verdict_json(plan, constraints, ok: bool, joint_range=None, params=None) -> dict:
     """The verdict of one plan, each part on its own: finite, converged (the optimizer met its
-    tolerance), feasible (actuator limits), residual_sway_ok and terminal_error_ok (the
+    tolerance), feasible (actuator limits and, with `joint_range`, the joint ranges),
+    within_joint_ranges (with `joint_range` only), residual_sway_ok and terminal_error_ok (the
     tolerances), ok (all of them but converged: a plan whose loop stopped early but meets
-    the tolerances is ok), and `reasons`, the constraints it misses (`CONSTRAINT_NAMES`)."""
+    the tolerances is ok), and `reasons`, the constraints it misses (`CONSTRAINT_NAMES`), then
+    the joints past their ranges (`jaxdp.limits.joint_range_reasons`).
+
+    Args:
+      plan: the plan (its finite, valid and converged flags).
+      constraints: its `LimitReport.constraints`, shape (13,).
+      ok: its `LimitReport.ok` (the 13 constraints).
+      joint_range: its `jaxdp.limits.joint_range_use` against the ranges of `params`, shape
+        (4,); None: the joint ranges are not judged.
+      params: the crane of `joint_range`.
+    """
     import numpy as np
 
-    from ..limits import ACTUATORS, CONSTRAINT_NAMES, RESIDUAL_SWAY, SWAY, TERMINAL
+    from ..limits import (
+        ACTUATORS,
+        CONSTRAINT_NAMES,
+        RESIDUAL_SWAY,
+        SWAY,
+        TERMINAL,
+        joint_range_reasons,
+    )
 
     g = np.asarray(constraints, float)
     met = lambda group: bool(np.all(g[group] <= 0))
+    ranges = () if joint_range is None else joint_range_reasons(joint_range, params)
+    within = {} if joint_range is None else {"within_joint_ranges": not ranges}
     return {
-        "ok": bool(ok),
+        "ok": bool(ok) and not ranges,
         "finite": bool(plan.finite) and bool(np.all(np.isfinite(g))),
         "valid": bool(plan.valid),
         "converged": bool(plan.converged),
-        "feasible": met(ACTUATORS),
+        "feasible": met(ACTUATORS) and not ranges,
+        **within,
         "residual_sway_ok": met(RESIDUAL_SWAY),
         "sway_ok": met(SWAY),
         "terminal_error_ok": met(TERMINAL),
-        "reasons": [n for n, v in zip(CONSTRAINT_NAMES, g) if not v <= 0],
+        "reasons": [n for n, v in zip(CONSTRAINT_NAMES, g) if not v <= 0] + list(ranges),
     }
 
 

@@ -61,8 +61,8 @@ from jaxtyping import ArrayLike, Float
 from .. import validation
 from ..limits import (
     CONSTRAINT_NAMES,
-    JOINT_RANGE_NAMES,
     SafetyBounds,
+    joint_range_reasons,
     joint_range_use,
     limit_report,
 )
@@ -535,7 +535,7 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
         + ([f"a body inside {nearest.obstacle}"] if finite and not collision_free else [])
         + ([f"constraints violated by {float(constrained.max_violation):.3g}"]
            if not constrained.feasible else [])
-        + [n for n, v in zip(JOINT_RANGE_NAMES, ranges) if not v <= 0]
+        + list(joint_range_reasons(ranges, params))
         + [n for n, v in zip(CONSTRAINT_NAMES, worst) if not v <= 0])
     residual_deg = residual * (180.0 / math.pi)
     waypoint_error = math.nan
