@@ -97,7 +97,7 @@ def test_an_exact_loop_keeps_the_plan(planned):
     # problem from the plan's own state (the principle of optimality), so the loop leaves what
     # the plan leaves, far below the quintic.
     exact = ReplanConfig(planner=jaxdp.PlannerConfig(steps=N, passes=4), estimate=False,
-                         observer_gain=1.0)
+                         observer="fixed", observer_gain=1.0)
     run = _loop(planned.us, 495.0, QUIET, exact)
     q_us, _ = jaxdp.plan_quintic(B, P, N)
     quintic = run_controller(B, open_loop(q_us, grid_of(B, QUIET, SUB)), q_us, P, P,
@@ -163,6 +163,8 @@ def test_vmap_over_payload_equals_a_loop(planned):
     (ReplanConfig(observer_gain=0.0), "observer_gain"),
     (ReplanConfig(observer_gain=1.5), "observer_gain"),
     (ReplanConfig(interpolation="cubic"), "interpolation"),
+    (ReplanConfig(observer="luenberger"), "observer"),
+    (ReplanConfig(process_noise=0.0), "process_noise"),
     (ReplanConfig(planner=jaxdp.PlannerConfig(steps=1)), "steps"),
     (EstimatorConfig(low=0.0), "low"), (EstimatorConfig(high=200.0), "high"),
     (EstimatorConfig(candidates=1), "candidates"),
@@ -190,3 +192,55 @@ def test_interpolated_inputs_pass_the_midpoints_and_keep_the_velocity_change():
     t = start + (jnp.arange(n) + 0.5) * (7 * h / n)  # midpoint rule, exact for linear pieces
     integral = interpolate_inputs(us, start, h, t).sum(axis=0) * (7 * h / n)
     np.testing.assert_allclose(integral, us.sum(axis=0) * h, rtol=1e-9, atol=1e-12)
+
+
+def test_the_kalman_covariance_settles_at_the_riccati_solution():
+    """The filter's recursion (`jaxdp.control.observer`) on a fixed linear system, the sway
+    linearized at rest at maneuver B's goal over one tick, settles at the steady state of the
+    discrete algebraic Riccati equation (SciPy's solver, an independent solution) for a
+    sample of every state, and its gain is that steady state's."""
+    import scipy.linalg
+
+    from jaxdp.control import observer
+    from jaxdp.control.loop import predict_forward
+    from jaxdp.model import state
+
+    x_goal = jaxdp.model.maneuvers.goal_state(B)
+    tick = SUB * (1.0 / (60.0 * SUB))
+    zero = jnp.zeros((SUB, 4))
+    F = jax.jacfwd(lambda s: predict_forward(x_goal.at[state.SWAY].set(s), zero, tick / SUB,
+                                             P)[state.SWAY])(x_goal[state.SWAY])
+    Q = observer.process_noise(0.1, tick)
+    R = observer.sensor_noise(SENSOR.sigma()[state.SWAY])
+    cov = jnp.zeros((4, 4))
+    for _ in range(3000):  # about 50 s of ticks: far past the filter's settling
+        cov = observer.kalman_predict(observer.kalman_correct(cov, R)[1], F, Q)
+    # the prior covariance's Riccati equation: X = F X F' - F X (X + R)^-1 X F' + Q
+    X = scipy.linalg.solve_discrete_are(np.asarray(F).T, np.eye(4), np.asarray(Q), np.asarray(R))
+    np.testing.assert_allclose(cov, X, rtol=1e-6, atol=1e-6 * np.abs(X).max())
+    gain, _ = observer.kalman_correct(cov, R)
+    np.testing.assert_allclose(gain, X @ np.linalg.inv(X + np.asarray(R)), rtol=1e-6, atol=1e-9)
+    assert bool(jnp.all(jnp.linalg.eigvalsh(observer.kalman_correct(cov, R)[1]) > 0))
+
+
+def test_the_kalman_observer_tracks_the_sway_closer_than_the_sensor_and_the_fixed_gain(planned):
+    """On the plan's own crane with 0.1 deg (deg/s) of noise one tick late, the state the
+    replanner starts from, against the true sway at each tick: the Kalman filter's angles
+    (process noise 0.01 deg/s^2/sqrt(Hz)) are several times closer than the samples, and
+    closer than the fixed-gain observer's (gain 0.01; measured 0.0018 against 0.0064 deg)."""
+    from jaxdp.model import state
+
+    errors = {}
+    for kind in ("kalman", "fixed"):
+        cfg = ReplanConfig(planner=TICK_SOLVER, estimate=False, observer=kind,
+                           process_noise=0.01, observer_gain=0.01)
+        run = _loop(planned.us, 495.0, config=cfg, key=3)
+        true = run.x[:-1:SUB][:, state.SWAY]  # at each tick
+        est = run.info["sway"]
+        assert est.shape == true.shape
+        settled = slice(60, None)  # after a second
+        errors[kind] = np.sqrt(np.mean(np.asarray(est - true)[settled] ** 2, axis=0))
+    noise = SENSOR.noise_deg * np.pi / 180
+    angles = [0, 2]
+    assert np.all(errors["kalman"][angles] < 0.25 * noise), errors
+    assert np.all(errors["kalman"][angles] < errors["fixed"][angles]), errors

@@ -6,7 +6,9 @@
   and feedback controllers.
 * `estimate`: the payload estimated from the measured sway (a bank of candidate payloads with
   their sensitivities, Gauss-Newton from the best).
-* `replan`: receding-horizon replanning at every tick, warm-started, with the estimate.
+* `observer`: the sway's Kalman filter between the delayed samples.
+* `replan`: receding-horizon replanning at every tick, warm-started, with the estimate and
+  the filtered sway.
 * `kinds`: the controllers by name ("open-loop", "feedback", "mpc"), as the command line and
   the MuJoCo execution (`jaxdp.simulator.controlled`) choose them.
 """

@@ -3,9 +3,18 @@
 At tick i (time t_i < tf) the replanner starts from an observer's state x_hat(t_i): the joints
 are the command's own (the controller integrates what it sends, so a servo that lags behind is
 a disturbance the sway shows, not a new start the plan would be shifted by), the sway the
-model's prediction under the inputs sent, moved by `observer_gain` times the innovation of
-each delayed sample (a fixed-gain observer with the latency handled by prediction). From there
-it solves the planner's own problem (eq. 27) for what is left of the maneuver:
+model's prediction under the inputs sent, corrected by each delayed sample's innovation, with
+the latency handled by prediction: by a fixed gain `observer_gain` on each component
+(`observer="fixed"`, the default), or by a Kalman filter on the four sway states (th5, th5',
+th6, th6'; `observer="kalman"`, `jaxdp.control.observer`): their covariance carried through
+the model's Jacobian over each tick, grown by a white sway-acceleration noise of density
+`process_noise` (what the model does not know), and the gain weighing it against the sensor's
+noise, so that the precise rate samples steady the angles through the dynamics. In the model
+the filter tracks the sway several times closer than the fixed gain; in MuJoCo, where the
+servos and the physics depart from the model systematically, it measured worse
+(`ReplanConfig.observer`).
+From there it solves the planner's own problem (eq. 27) for what is left
+of the maneuver:
 
     minimise  sum_j (w / 2) |u_j - r_j|^2 + (p / 2) |x_M - x_f|^2,   x_0 = x_hat(t_i),
 
@@ -49,14 +58,17 @@ from ..model.params import CraneParams
 from ..planning import models
 from ..planning.nominal import quintic_inputs
 from ..planning.planner import PlannerConfig, _optimize
+from . import observer
 from .estimate import EstimatorConfig, payload_estimator
 from .loop import Controller, LoopGrid, Sensor, held_mean, predict_forward
 
-__all__ = ["INTERPOLATIONS", "ReplanConfig", "Replan", "replan_tick", "resample_inputs",
-           "interpolate_inputs", "replanning"]
+__all__ = ["INTERPOLATIONS", "OBSERVERS", "ReplanConfig", "Replan", "replan_tick",
+           "resample_inputs", "interpolate_inputs", "replanning"]
 
 #: How a replanned solution is applied between ticks (`ReplanConfig.interpolation`).
 INTERPOLATIONS = ("linear", "hold")
+#: How the replanner's state follows the sensor (`ReplanConfig.observer`).
+OBSERVERS = ("kalman", "fixed")
 
 
 class ReplanConfig(NamedTuple):
@@ -73,12 +85,21 @@ class ReplanConfig(NamedTuple):
       estimate: estimate the payload from the measured sway and replan with the estimate
         (False: replan on the plan's own crane).
       estimator: the estimator's settings (its payload range).
-      observer_gain: alpha in (0, 1]: the state the replanner starts from is an observer's,
-        the model's prediction moved by alpha times the sway's innovation at each sample
-        (1: the delayed sample itself, predicted forward; smaller filters the sensor noise,
-        which a plan from a noisy state otherwise carries into the residual). The default
-        0.01 measured best in MuJoCo over random scenarios with 0.1 deg of noise (p95 of the
-        residual over the quintic's 0.39 %, against 0.42 % at 0.005 and 0.60 % at 0.02;
+      observer: how the state the replanner starts from follows the delayed samples:
+        "fixed" (default: the model's prediction moved by `observer_gain` times each sample's
+        innovation) or "kalman" (a Kalman filter on the sway, the module docstring). Over the
+        closed-loop fleet in MuJoCo (experiments/observer_study.py) the filter left p95 0.44 %
+        of the quintic's residual at `process_noise` 0.01, 0.76 % at 0.03 and 0.85 % at
+        0.003, against 0.39 % for the fixed gain 0.01.
+      process_noise: the Kalman filter's sway-acceleration noise density q [deg/s^2/sqrt(Hz)]
+        (> 0; default 0.01, the best of those measured): each tick adds
+        q^2 (tick^3 / 3, tick^2 / 2; tick^2 / 2, tick) to each angle's and rate's covariance.
+        Larger follows the model's errors faster and filters the noise less.
+      observer_gain: alpha in (0, 1] of the fixed-gain observer (1: the delayed sample itself,
+        predicted forward; smaller filters the sensor noise, which a plan from a noisy state
+        otherwise carries into the residual). The default 0.01 measured best of 0.005, 0.01
+        and 0.02 in MuJoCo over random scenarios with 0.1 deg of noise (p95 of the residual
+        over the quintic's 0.39 %, against 0.42 % and 0.60 %;
         experiments/fleet_closed_loop.py).
       interpolation: how the solution's inputs are applied between replans: "linear"
         (default: interpolated linearly between the midpoints of its steps, so the joints'
@@ -91,6 +112,8 @@ class ReplanConfig(NamedTuple):
     min_horizon: float = 0.25
     estimate: bool = True
     estimator: EstimatorConfig = EstimatorConfig()
+    observer: str = "fixed"
+    process_noise: float = 0.01
     observer_gain: float = 0.01
     interpolation: str = "linear"
 
@@ -98,6 +121,8 @@ class ReplanConfig(NamedTuple):
         """Raise `SettingError` naming the field out of its range; return self with the
         planner's defaults filled in."""
         validation.number("min_horizon", self.min_horizon, above=0, unit="s")
+        validation.choice("observer", self.observer, OBSERVERS)
+        validation.number("process_noise", self.process_noise, above=0, unit="deg/s^2/sqrt(Hz)")
         validation.number("observer_gain", self.observer_gain, above=0, at_most=1)
         validation.choice("interpolation", self.interpolation, INTERPOLATIONS)
         return self._replace(planner=PlannerConfig(*self.planner).validate(),
@@ -184,8 +209,9 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
                config: ReplanConfig = ReplanConfig()) -> Controller:
     """Receding-horizon replanning from the plan `plan_us` (made for `plan_params`): a
     `Controller` for `jaxdp.control.run_controller` whose per-tick `info` holds the payload
-    estimate ``mass`` [kg], whether the tick replanned (``replanned``) and the planner's
-    ``iterations``."""
+    estimate ``mass`` [kg], whether the tick replanned (``replanned``), the planner's
+    ``iterations`` and the observer's ``sway`` at the tick (th5, th5', th6, th6'), the state
+    the tick planned from."""
     config = config.validate()
     plan_us = jnp.asarray(plan_us)
     dtype = plan_us.dtype
@@ -195,29 +221,41 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
     dt = grid.dt
     estimator = payload_estimator(plan_params, grid, sensor, config.estimator)
 
+    tick_s = grid.substeps * dt
+    R = observer.sensor_noise(sensor.sigma(dtype)[state.SWAY])
+    Q = observer.process_noise(config.process_noise, tick_s, dtype)
+
     def init(x0):
         h0 = tf / M
         mids = (jnp.arange(M, dtype=dtype) + 0.5) * h0
         us = resample_inputs(plan_us, jnp.zeros((), dtype), tf / N, mids)
         current = Replan(us, jnp.zeros((), dtype), h0, jnp.zeros((), dtype),
                          jnp.zeros((), jnp.int32), jnp.array(True))
-        observer = (x0, jnp.broadcast_to(x0, (grid.latency + 1, 12)))
-        return current, estimator.init(x0), observer
+        # the initial state is known: the covariance starts at zero
+        sway_filter = (x0, jnp.broadcast_to(x0, (grid.latency + 1, 12)),
+                       jnp.zeros((4, 4), dtype))
+        return current, estimator.init(x0), sway_filter
 
     def tick(ctrl, sample, i):
-        current, est, (x_obs, past) = ctrl
+        current, est, (x_obs, past, P) = ctrl
         t = grid.tick_time(i)
         if config.estimate:
             est = estimator.observe(est, sample, i)
             params = plan_params._replace(m=est.mass.astype(dtype))
         else:
             params = plan_params
-        # The observer: its sway now, moved by alpha times the innovation of the delayed
-        # sample (the correction shifts the predictions still waiting for their samples too,
-        # to first order over the latency, so that no innovation is counted twice); its
-        # joints are the command's own.
-        innovation = (sample - past[0]).at[state.JOINTS].set(0.0).at[state.JOINT_RATES].set(0.0)
-        correction = config.observer_gain * innovation
+        # The observer: its sway now, corrected by the delayed sample's innovation (the
+        # correction shifts the predictions still waiting for their samples too, to first
+        # order over the latency, so that no innovation is counted twice); its joints are the
+        # command's own. The repeats of the first sample (i < latency) carry no news.
+        innovation = (sample - past[0])[state.SWAY]
+        if config.observer == "kalman":
+            news = i >= grid.latency
+            gain, after = observer.kalman_correct(P, R)
+            gain, P = jnp.where(news, gain, 0.0), jnp.where(news, after, P)
+        else:
+            gain = config.observer_gain * jnp.eye(4, dtype=dtype)
+        correction = jnp.zeros(12, dtype).at[state.SWAY].set(gain @ innovation)
         past = past + correction[None]
         x_hat = x_obs + correction
 
@@ -235,10 +273,19 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
         else:
             u = held_mean(current.us, current.start, current.h, grid.step_times(i), dt)
         u = grid.until_tf(i, u)
-        x_obs = predict_forward(x_hat, u, dt, params)
+        if config.observer == "kalman":  # the prediction and its Jacobian in the sway
+            def through(sway):
+                x = predict_forward(x_hat.at[state.SWAY].set(sway), u, dt, params)
+                return x[state.SWAY], x
+
+            F, x_obs = jax.jacfwd(through, has_aux=True)(x_hat[state.SWAY])
+            P = observer.kalman_predict(P, F, Q)
+        else:
+            x_obs = predict_forward(x_hat, u, dt, params)
         past = jnp.concatenate([past[1:], x_obs[None]], axis=0)
         info = {"mass": est.mass if config.estimate else jnp.asarray(plan_params.m, dtype),
-                "replanned": replan, "iterations": jnp.where(replan, current.iterations, 0)}
-        return (current, est, (x_obs, past)), u, info
+                "replanned": replan, "iterations": jnp.where(replan, current.iterations, 0),
+                "sway": x_hat[state.SWAY]}
+        return (current, est, (x_obs, past, P)), u, info
 
     return Controller(init, tick)

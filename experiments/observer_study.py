@@ -1,0 +1,104 @@
+"""The replanner's sway observer in MuJoCo over the closed-loop fleet: Kalman filters of
+several process-noise densities against fixed gains.
+
+The same scenarios as experiments/fleet_closed_loop.py (random maneuvers, tf and initial
+sway; payload uniform in 250-1500 kg unknown to the plan; servos 2-8 Hz; 0.1 deg and 0.1 deg/s
+of noise at 60 Hz, one sample late; C MuJoCo, the physical hinge), replanning at every tick
+with the payload estimate; only the observer changes. Reported per setting: p50, p95 and the
+worst residual sway over the quintic's in the same scenario (the quintic run once).
+
+Writes results/observer_study.json and .md; about 6 minutes a setting for 60 scenarios on the
+2-core CPU.
+
+    python experiments/observer_study.py [--n 60] [--seed 0]
+        [--settings kalman:0.03 fixed:0.01 fixed:0.01,min_horizon=0.15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import _common as C
+import fleet_closed_loop as F
+
+from jaxdp.control import EstimatorConfig, ReplanConfig, Sensor
+from jaxdp.simulator.servo import ServoGains, servo_gains, servo_model
+
+jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
+
+
+def _setting(text: str) -> ReplanConfig:
+    """kalman:Q or fixed:ALPHA, optionally followed by ,field=value for other ReplanConfig
+    fields (min_horizon=0.15)."""
+    head, *extra = text.split(",")
+    kind, value = head.split(":")
+    base = ReplanConfig(estimator=EstimatorConfig(*F.RANGE))
+    if kind == "kalman":
+        base = base._replace(observer="kalman", process_noise=float(value))
+    elif kind == "fixed":
+        base = base._replace(observer="fixed", observer_gain=float(value))
+    else:
+        raise SystemExit(f"--settings: kalman:Q or fixed:ALPHA, not {text!r}")
+    for item in extra:
+        field, number = item.split("=")
+        base = base._replace(**{field: float(number)})
+    return base.validate()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=60, help="random scenarios (default 60)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--settings", nargs="+", default=["fixed:0.01", "kalman:0.01",
+                                                      "kalman:0.03", "kalman:0.1"],
+                    help="observers: kalman:Q (process noise, deg/s^2/sqrt(Hz)) or "
+                         "fixed:ALPHA (gain)")
+    args = ap.parse_args()
+    configs = {s: _setting(s) for s in args.settings}
+    began = time.perf_counter()
+    params = jaxdp.CraneParams().with_hinge("physical")
+    model = servo_model(params)
+    sensor = Sensor()
+    rng = np.random.default_rng(args.seed)  # the fleet study's draws, in its order
+    fleet = jaxdp.random_scenarios(args.n, seed=args.seed, params=params)
+    mass = rng.uniform(*F.RANGE, size=args.n)
+    bandwidth = rng.uniform(2.0, 8.0, size=args.n)
+    keys = jax.random.split(jax.random.key(args.seed), args.n)
+    maneuvers = fleet.maneuver
+    x0 = np.asarray(jax.vmap(C.initial_state)(maneuvers))
+    gains = [servo_gains(model, x0[b], ServoGains((float(bandwidth[b]),) * 4))
+             for b in range(args.n)]
+    kp, kv = np.stack([g[0] for g in gains]), np.stack([g[1] for g in gains])
+    quintic, nominal, _ = F._plans(maneuvers, params)
+    base, _ = F._run(model, "open-loop", quintic, maneuvers, params, mass, kp, kv, keys, sensor)
+    rows, table = [], []
+    for name, config in configs.items():
+        C.log(name)
+        start = time.perf_counter()
+        sway, diverged = F._run(model, "mpc", nominal, maneuvers, params, mass, kp, kv, keys,
+                                sensor, config)
+        r = np.asarray(sway / base)
+        row = dict(setting=name, p50=float(np.percentile(r, 50)),
+                   p95=float(np.percentile(r, 95)), worst=float(r.max()),
+                   diverged=int(np.sum(diverged)), seconds=time.perf_counter() - start,
+                   ratio=r.tolist())
+        rows.append(row)
+        table.append(f"| {name} | {100 * row['p50']:.3g} % | {100 * row['p95']:.3g} % | "
+                     f"{100 * row['worst']:.3g} % | {row['diverged']} |")
+        print(table[-1], flush=True)
+        C.write_json("observer_study_partial.json", dict(rows=rows))  # a cut-short run keeps these
+    mach = C.machine()
+    md = (f"{args.n} random scenarios (seed {args.seed}) as in the closed-loop fleet study, "
+          "replanning with the payload estimate; residual sway over the quintic's. C MuJoCo on "
+          f"{mach['cpu']}, {(time.perf_counter() - began) / 60:.0f} min in all.\n\n"
+          "| observer | p50 | p95 | worst | diverged |\n|---|---|---|---|---|\n"
+          + "\n".join(table) + "\n")
+    C.write_json("observer_study.json", dict(n=args.n, seed=args.seed, rows=rows,
+                                             payload=mass, bandwidth=bandwidth, machine=mach))
+    C.write_text("observer_study.md", md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
