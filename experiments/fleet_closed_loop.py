@@ -83,6 +83,14 @@ SIM = {"sim": "mujoco"}  # the simulator, set by --sim
 
 
 def _run(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, replan=None):
+    """Every case's residual sway (the larger angle) and diverged flag."""
+    out = _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, replan)
+    return out.residual_sway.max(axis=1), out.diverged
+
+
+def _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor,
+             replan=None):
+    """The whole `ControlledExecution` of one method over the cases."""
     spec = controller_spec(kind, sensor, replan=replan or ReplanConfig())
     B = mass.shape[0]
     cases = ControlCases(maneuvers, us, plan_params, mass, np.full(B, float(plan_params.b5)),
@@ -97,7 +105,7 @@ def _run(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, re
     out = execute_controller(model, spec, cases, sensor, progress=progress, sim=SIM["sim"],
                              chunk_size=SIM.get("chunk", 1024))
     C.log(f"  {kind}: {B} cases in {time.perf_counter() - start:.1f} s")
-    return out.residual_sway.max(axis=1), out.diverged
+    return out
 
 
 def _all_methods(model, maneuvers, params, mass, bandwidth, keys, sensor):

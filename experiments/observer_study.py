@@ -4,8 +4,10 @@ several process-noise densities against fixed gains.
 The same scenarios as experiments/fleet_closed_loop.py (random maneuvers, tf and initial
 sway; payload uniform in 250-1500 kg unknown to the plan; servos 2-8 Hz; 0.1 deg and 0.1 deg/s
 of noise at 60 Hz, one sample late; C MuJoCo, the physical hinge), replanning at every tick
-with the payload estimate; only the observer changes. Reported per setting: p50, p95 and the
-worst residual sway over the quintic's in the same scenario (the quintic run once).
+with the payload estimate; only the observer (or another replanner setting) changes. Reported
+per setting: p50, p95 and the worst residual sway over the quintic's in the same scenario (the
+quintic run once), and the 60 Hz command's peak joint acceleration (its rate's change over a
+tick) as a share of the acceleration limit, p95 and worst over the scenarios.
 
 Writes results/observer_study.json and .md; about 6 minutes a setting for 60 scenarios on the
 2-core CPU.
@@ -76,23 +78,32 @@ def main():
     for name, config in configs.items():
         C.log(name)
         start = time.perf_counter()
-        sway, diverged = F._run(model, "mpc", nominal, maneuvers, params, mass, kp, kv, keys,
-                                sensor, config)
-        r = np.asarray(sway / base)
+        out = F._execute(model, "mpc", nominal, maneuvers, params, mass, kp, kv, keys, sensor,
+                         config)
+        r = np.asarray(out.residual_sway.max(axis=1) / base)
+        # the command's peak joint acceleration over each 60 Hz tick, as a share of the limit
+        qd = out.command[..., 4:]
+        accel = np.abs(np.diff(qd, axis=1)) * sensor.rate_hz
+        share = (accel / np.asarray(params.acceleration_limit)).max(axis=(1, 2))
         row = dict(setting=name, p50=float(np.percentile(r, 50)),
                    p95=float(np.percentile(r, 95)), worst=float(r.max()),
-                   diverged=int(np.sum(diverged)), seconds=time.perf_counter() - start,
+                   diverged=int(np.sum(out.diverged)), seconds=time.perf_counter() - start,
+                   peak_acceleration_share=float(share.max()),
+                   peak_acceleration_share_p95=float(np.percentile(share, 95)),
                    ratio=r.tolist())
         rows.append(row)
         table.append(f"| {name} | {100 * row['p50']:.3g} % | {100 * row['p95']:.3g} % | "
-                     f"{100 * row['worst']:.3g} % | {row['diverged']} |")
+                     f"{100 * row['worst']:.3g} % | {row['diverged']} | "
+                     f"{100 * row['peak_acceleration_share_p95']:.0f} % / "
+                     f"{100 * row['peak_acceleration_share']:.0f} % |")
         print(table[-1], flush=True)
         C.write_json("observer_study_partial.json", dict(rows=rows))  # a cut-short run keeps these
     mach = C.machine()
     md = (f"{args.n} random scenarios (seed {args.seed}) as in the closed-loop fleet study, "
           "replanning with the payload estimate; residual sway over the quintic's. C MuJoCo on "
           f"{mach['cpu']}, {(time.perf_counter() - began) / 60:.0f} min in all.\n\n"
-          "| observer | p50 | p95 | worst | diverged |\n|---|---|---|---|---|\n"
+          "| observer | p50 | p95 | worst | diverged | peak command acceleration / limit, "
+          "p95 / worst |\n|---|---|---|---|---|---|\n"
           + "\n".join(table) + "\n")
     C.write_json("observer_study.json", dict(n=args.n, seed=args.seed, rows=rows,
                                              payload=mass, bandwidth=bandwidth, machine=mach))
