@@ -2,6 +2,7 @@
 promotion, matplotlib without a display) are the root conftest.py's, shared with the docstring
 examples."""
 
+import gc
 import os
 import subprocess
 import sys
@@ -24,6 +25,21 @@ SLOW_FILES = ("test_notebooks.py", "test_robust.py", "test_planner.py", "test_cl
 def pytest_collection_modifyitems(items):
     rank = {name: i for i, name in enumerate(SLOW_FILES)}
     items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FILES)))  # stable
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    """After each test file, drop JAX's compiled programs (`jax.clear_caches`): a worker runs
+    dozens of files, each compiling its own planners, and otherwise holds every executable
+    it ever built until it exits. Fresh-clone runs had a worker abort inside XLA's
+    compilation near the end of the run (and crash in other native code before), in files
+    that pass on their own; bounding what a worker holds is the suspected remedy, the cause
+    is not proven."""
+    yield
+    import jax
+
+    jax.clear_caches()
+    gc.collect()
 
 
 @pytest.fixture(scope="session")
