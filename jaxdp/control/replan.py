@@ -81,16 +81,19 @@ class ReplanConfig(NamedTuple):
         as the iterated method (experiments/replan_tick_latency.py); the iterated method
         takes `passes` steps with a line search.
       min_horizon: no replanning with less than this left [s] (> 0): the last solution runs
-        out.
+        out. The default 0.1 s measured best in MuJoCo over the closed-loop fleet (p95 of the
+        residual over the quintic's 0.34 %, against 0.35 % at 0.05 s, 0.37 % at 0.15 s,
+        0.39 % at 0.25 s and 0.41 % at 0.4 s; the command's peak acceleration unchanged:
+        experiments/observer_study.py).
       estimate: estimate the payload from the measured sway and replan with the estimate
         (False: replan on the plan's own crane).
       estimator: the estimator's settings (its payload range).
       observer: how the state the replanner starts from follows the delayed samples:
         "fixed" (default: the model's prediction moved by `observer_gain` times each sample's
         innovation) or "kalman" (a Kalman filter on the sway, the module docstring). Over the
-        closed-loop fleet in MuJoCo (experiments/observer_study.py) the filter left p95 0.44 %
-        of the quintic's residual at `process_noise` 0.01, 0.76 % at 0.03 and 0.85 % at
-        0.003, against 0.39 % for the fixed gain 0.01.
+        closed-loop fleet in MuJoCo (experiments/observer_study.py, min_horizon 0.25 s) the
+        filter left p95 0.44 % of the quintic's residual at `process_noise` 0.01, 0.76 % at
+        0.03 and 0.85 % at 0.003, against 0.39 % for the fixed gain 0.01.
       process_noise: the Kalman filter's sway-acceleration noise density q [deg/s^2/sqrt(Hz)]
         (> 0; default 0.01, the best of those measured): each tick adds
         q^2 (tick^3 / 3, tick^2 / 2; tick^2 / 2, tick) to each angle's and rate's covariance.
@@ -98,8 +101,8 @@ class ReplanConfig(NamedTuple):
       observer_gain: alpha in (0, 1] of the fixed-gain observer (1: the delayed sample itself,
         predicted forward; smaller filters the sensor noise, which a plan from a noisy state
         otherwise carries into the residual). The default 0.01 measured best of 0.005, 0.01
-        and 0.02 in MuJoCo over random scenarios with 0.1 deg of noise (p95 of the residual
-        over the quintic's 0.39 %, against 0.42 % and 0.60 %;
+        and 0.02 in MuJoCo over random scenarios with 0.1 deg of noise (min_horizon 0.25 s:
+        p95 of the residual over the quintic's 0.39 %, against 0.42 % and 0.60 %;
         experiments/fleet_closed_loop.py).
       interpolation: how the solution's inputs are applied between replans: "linear"
         (default: interpolated linearly between the midpoints of its steps, so the joints'
@@ -109,7 +112,7 @@ class ReplanConfig(NamedTuple):
     """
 
     planner: PlannerConfig = PlannerConfig(steps=100, method="lnt")
-    min_horizon: float = 0.25
+    min_horizon: float = 0.1
     estimate: bool = True
     estimator: EstimatorConfig = EstimatorConfig()
     observer: str = "fixed"
