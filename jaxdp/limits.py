@@ -2,11 +2,18 @@
 
 A plan (held joint accelerations u_0 .. u_{N-1}, h = tf / N) is **feasible** when, on the
 nonlinear model (`jaxdp.metrics.resimulate`, the plan re-simulated with RK4 substeps), its
-values are finite and the actuators can follow it:
+values are finite, the actuators can follow it and its joints keep within their ranges:
 
 * |qd_j(t)| <= vmax_j on [0, tf] for each joint j (`CraneParams.velocity_limit`); under held
   inputs qd is piecewise linear, so its maximum over the grid points is the maximum over t;
-* |u_j| <= amax_j (`CraneParams.acceleration_limit`; u is eq. 24's input, piecewise constant).
+* |u_j| <= amax_j (`CraneParams.acceleration_limit`; u is eq. 24's input, piecewise constant);
+* `CraneParams.joint_lower` <= q_j(t) <= `joint_upper` on [0, tf]: `joint_range_values`
+  normalizes a pose's distance past either end by the range's half-span (the form the
+  constrained planner, `jaxdp.planning.constrained`, keeps <= 0 at every step), and
+  `joint_range_use` judges a plan's whole motion with it, exactly (under held inputs each
+  joint is a parabola within a step, `joint_extremes`). `LimitReport.joint_range` holds it,
+  one entry a joint (`JOINT_RANGE_NAMES`, <= 0 within); `joint_range_reasons` words a joint
+  past its range for a verdict.
 
 It is **ok**, the verdict every front end reports (the same for every method), when it is
 feasible and meets the user's tolerances (`SafetyBounds`):
@@ -20,24 +27,18 @@ feasible and meets the user's tolerances (`SafetyBounds`):
 
 Each condition is a normalized constraint g = value / bound - 1 (met: g <= 0), in the
 fixed order `CONSTRAINT_NAMES` (13 entries; a disabled sway bound gives g = -1). `violation`
-is max g (inf when not finite), so a plan is ok iff violation <= 0; feasible iff the first
-eight (the actuators') are met. The minimum-tf search (`jaxdp.search`) looks for the shortest
-tf whose plan is ok.
-
-The joints' position ranges (`CraneParams.joint_lower` .. `joint_upper`) are a rule of their
-own, not among the 13: `joint_range_values` normalizes a pose's distance past either end by
-the range's half-span (the form the constrained planner, `jaxdp.planning.constrained`, keeps
-<= 0 at every step), and `joint_range_use` judges a plan's whole motion with it, exactly: under
-held inputs each joint is a parabola within a step (`joint_extremes`). A plan whose joints
-leave their ranges is neither feasible nor ok where a verdict judges them (`jaxdp plan`,
-`jaxdp evaluate`, `jaxdp.plan_cycle`), with one reason for each joint past its range
-(`joint_range_reasons`); `LimitReport` itself holds the 13 constraints only.
+is the largest of these and of the four joint-range entries (inf when not finite), so a plan
+is ok iff violation <= 0; feasible iff the first eight (the actuators') and the joint ranges
+are met. The minimum-tf search (`jaxdp.search`) looks for the shortest tf whose plan is ok.
+`check_plan`, the batch path (`jaxdp.fleet.plan_batch`), the tf search and `jaxdp plan` /
+`evaluate` all judge with `limit_report`, so they judge alike.
 
 The maxima are not differentiable where the maximizing sample changes. `soft_abs_max` is a
 log-sum-exp surrogate with a one-sided, bounded bias (max |v| <= soft <= max |v| + T log(2 n));
-`smooth_constraints` builds the same 13 constraints from it, on the planner's own rollout and a
-coarser hold simulation, for gradient-based search (`jaxdp.search`). Feasibility is always
-judged with the true maxima (`limit_report`, `check_plan`).
+`smooth_constraints` builds the same 13 constraints from it (not the joint ranges), on the
+planner's own rollout and a coarser hold simulation, for gradient-based search
+(`jaxdp.search`). Feasibility is always judged with the true maxima and the exact joint
+ranges (`limit_report`, `check_plan`).
 """
 
 from __future__ import annotations
@@ -132,10 +133,14 @@ class LimitReport(NamedTuple):
       peak_sway: max |th5|, |th6| over [0, tf] (at the plan's grid points), shape (2,).
       terminal_joint_error: |q(tf) - qf|, shape (4,).
       constraints: normalized constraints (value / bound - 1), shape (13,), `CONSTRAINT_NAMES`.
-      violation: max of `constraints` (inf if not finite), shape ().
-      feasible: finite, and the velocity and acceleration limits hold, shape () bool.
+      violation: the largest of `constraints` and `joint_range` (inf if not finite),
+        shape ().
+      feasible: finite, the velocity and acceleration limits hold and every joint keeps
+        within its range, shape () bool.
       ok: violation <= 0: feasible, and every sway and goal bound holds, shape () bool.
       finite: the simulation stayed finite, shape () bool.
+      joint_range: how far each joint goes past its range over [0, tf], a fraction of the
+        range's half-span (`joint_range_use`; <= 0 within), shape (4,) (`JOINT_RANGE_NAMES`).
     """
 
     peak_velocity: Float[ArrayLike, "*batch 4"]
@@ -148,6 +153,7 @@ class LimitReport(NamedTuple):
     feasible: Bool[ArrayLike, "*batch"]
     ok: Bool[ArrayLike, "*batch"]
     finite: Bool[ArrayLike, "*batch"]
+    joint_range: Float[ArrayLike, "*batch 4"]
 
 
 def validate_limits(params: CraneParams) -> None:
@@ -235,11 +241,11 @@ def constraint_vector(
     ])  # fmt: skip
 
 
-def _report(peaks_v, peaks_a, residual, peak_sway, term_err, finite, params, bounds):
+def _report(peaks_v, peaks_a, residual, peak_sway, term_err, finite, ranges, params, bounds):
     g = constraint_vector(peaks_v, peaks_a, residual, peak_sway, term_err, params, bounds)
-    finite = finite & jnp.all(jnp.isfinite(g))
-    violation = jnp.where(finite, jnp.max(g), jnp.inf)
-    within = finite & jnp.all(g[ACTUATORS] <= 0.0)
+    finite = finite & jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(ranges))
+    violation = jnp.where(finite, jnp.maximum(jnp.max(g), jnp.max(ranges)), jnp.inf)
+    within = finite & jnp.all(g[ACTUATORS] <= 0.0) & jnp.all(ranges <= 0.0)
     return LimitReport(
         peak_velocity=peaks_v,
         peak_acceleration=peaks_a,
@@ -251,6 +257,7 @@ def _report(peaks_v, peaks_a, residual, peak_sway, term_err, finite, params, bou
         feasible=within,
         ok=violation <= 0.0,
         finite=finite,
+        joint_range=ranges,
     )
 
 
@@ -260,22 +267,31 @@ def limit_report(
     steps: int,
     params: CraneParams = CraneParams(),
     bounds: SafetyBounds = SafetyBounds(),
+    *,
+    us: Float[ArrayLike, "N 4"],
 ) -> LimitReport:
     """Peaks, feasibility and the verdict of a plan from its check (`jaxdp.metrics.resimulate`
     or `judge`).
 
     Args:
       metrics, trajectory: `resimulate(us, maneuver, params, check)`'s outputs.
-      steps: the plan's N (the first N + 1 trajectory samples are the maneuver's grid).
-      params: the crane (its velocity and acceleration limits are used).
+      steps: the plan's N (the first N + 1 trajectory samples are the maneuver's grid, their
+        times 0, h, .., tf).
+      params: the crane (its velocity and acceleration limits and its joint ranges are used).
       bounds: sway and goal bounds.
+      us: the plan's held accelerations, shape (N, 4) (keyword only, required): with the
+        grid's states they give each joint's exact extremes between the grid points, which
+        the joint ranges are judged on (`joint_range_use`).
 
     Returns:
       `LimitReport`.
     """
-    peak_sway = jnp.max(jnp.abs(state.sway_angles(trajectory.x[: steps + 1])), axis=0)
+    grid = trajectory.x[: steps + 1]
+    peak_sway = jnp.max(jnp.abs(state.sway_angles(grid)), axis=0)
+    ranges = joint_range_use(grid, us, trajectory.t[1] - trajectory.t[0], params)
     return _report(metrics.peak_velocity, metrics.peak_acceleration, metrics.residual_sway,
-                   peak_sway, metrics.terminal_joint_error, metrics.finite, params, bounds)
+                   peak_sway, metrics.terminal_joint_error, metrics.finite, ranges, params,
+                   bounds)
 
 
 @functools.partial(jax.jit, static_argnames=("bounds", "check"))
@@ -286,13 +302,13 @@ def check_plan(
     bounds: SafetyBounds = SafetyBounds(),
     check: Check = Check(substeps=10),
 ) -> LimitReport:
-    """Re-simulate held inputs on the nonlinear model and report peaks, feasibility and the
-    verdict (`LimitReport.ok`).
+    """Re-simulate held inputs on the nonlinear model and report peaks, the joint ranges,
+    feasibility and the verdict (`LimitReport.ok`).
 
     Args:
       us: held joint accelerations (`Plan.us`), shape (N, 4).
       maneuver: the maneuver (its tf sets h = tf / N).
-      params: the crane (dynamics and limits).
+      params: the crane (dynamics, limits and joint ranges).
       bounds: sway and goal bounds (static).
       check: the check's integration (static); `Check.with_step(1e-3, tf, N)` gives RK4 steps
         of at most 1 ms, the library's evaluation standard.
@@ -309,7 +325,7 @@ def check_plan(
       True
     """
     metrics, trajectory = resimulate(us, maneuver, params, check)
-    return limit_report(metrics, trajectory, us.shape[0], params, bounds)
+    return limit_report(metrics, trajectory, us.shape[0], params, bounds, us=us)
 
 
 def smooth_constraints(

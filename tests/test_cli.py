@@ -427,4 +427,25 @@ def test_shaper_baseline_is_judged_as_the_library_judges_it(tmp_path):
     q = s["residual_sway_deg"]["quintic"]
     assert b["ratio"] == pytest.approx([sway[0] / q[0], sway[1] / q[1]])
     assert max(b["limit_use"]["acceleration"].values()) < 1.0  # slower than the quintic
-    assert b["feasible"] is True  # within the limits
+    assert b["feasible"] is True  # within the limits and the joint ranges
+    # the joint ranges are the library's verdict on the shaped quintic (check_plan's)
+    rep = jaxdp.check_plan(us, m._replace(tf=tf), check=check)
+    np.testing.assert_allclose(list(b["joint_range"].values()), rep.joint_range, rtol=1e-9)
+    assert max(b["joint_range"].values()) <= 0 and bool(rep.feasible)
+    # its feasible includes them: a telescope range ending at 1.4 m, short of B's 1.5 m goal
+    # (validation bypassed) leaves the shaped quintic within the actuator limits, not feasible
+    from jaxdp.cli.plan import _shaper_block
+
+    P = jaxdp.CraneParams()
+    short = P._replace(joint_upper=P.joint_upper[:3] + (1.4,))
+    shaped = dict(kind="zv", timing="extended", design_payload_kg=495.0, us=us, tf=tf,
+                  shaper_seconds=b["shaper_s"])
+    config = jaxdp.PlannerConfig(steps=STEPS)
+    nb = _shaper_block(shaped, m, short, config, jaxdp.SafetyBounds(), q, None, None)
+    assert nb["feasible"] is False
+    for kind in ("velocity", "acceleration"):
+        assert nb["limit_use"][kind] == pytest.approx(b["limit_use"][kind], rel=1e-9)
+    rep = jaxdp.check_plan(us, m._replace(tf=tf), short, check=check)
+    assert not bool(rep.feasible)
+    np.testing.assert_allclose(list(nb["joint_range"].values()), rep.joint_range, rtol=1e-9)
+    assert nb["joint_range"]["d4"] == pytest.approx(0.1 / 0.7, rel=1e-4)  # 1.5 m over 1.4 m

@@ -40,7 +40,8 @@ def plans():
         m = jaxdp.maneuver(name, tf=3.5, dtype=jnp.float64)
         p = jaxdp.plan(m, P, LNT)
         metrics, trajectory = resimulate(p.us, m, P, check=Check(substeps=SUB))
-        out[name] = (m, p, limit_report(metrics, trajectory, N, P, SafetyBounds()), metrics)
+        out[name] = (m, p, limit_report(metrics, trajectory, N, P, SafetyBounds(), us=p.us),
+                     metrics)
     return out
 
 
@@ -115,3 +116,23 @@ def test_constraint_vector_flags_each_bound(plans):
     r2 = check_plan(p.us, m, slow, SafetyBounds(), check=Check(substeps=SUB))
     assert bool(r2.ok) is False and bool(r2.feasible) is False
     assert float(r2.violation) == pytest.approx(float(jnp.max(r2.constraints)))
+
+
+def test_the_report_judges_the_joint_ranges(plans):
+    """`LimitReport.joint_range` is `joint_range_use` of the plan (exact over [0, tf]); B keeps
+    within every range, and a narrowed one (the telescope from 0.7 m, past B's 0.5 m start;
+    validation bypassed) makes the plan neither feasible nor ok, its violation the range's,
+    the 13 constraints unchanged."""
+    from jaxdp.limits import joint_range_use
+
+    m, p, rep, _ = plans["B"]
+    np.testing.assert_allclose(rep.joint_range, joint_range_use(p.xs, p.us, p.h, P),
+                               rtol=1e-9, atol=1e-12)
+    assert np.all(np.asarray(rep.joint_range) <= 0) and bool(rep.feasible) and bool(rep.ok)
+    narrow = P._replace(joint_lower=P.joint_lower[:3] + (0.7,))
+    r2 = check_plan(p.us, m, narrow, SafetyBounds(), check=Check(substeps=SUB))
+    past = (0.7 - float(m.q0[3])) / ((P.joint_upper[3] - 0.7) / 2)  # 0.2 m of a 0.9 m half-span
+    assert float(r2.joint_range[3]) == pytest.approx(past, rel=1e-9)
+    assert bool(r2.finite) and not bool(r2.feasible) and not bool(r2.ok)
+    np.testing.assert_allclose(r2.constraints, rep.constraints, rtol=1e-12)
+    assert float(r2.violation) == pytest.approx(past, rel=1e-9)

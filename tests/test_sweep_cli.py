@@ -87,6 +87,29 @@ def test_other_settings_on_the_same_folder_are_refused(full, capsys):
     assert "holds a sweep with other settings (steps differ" in capsys.readouterr().err
 
 
+def test_a_folder_judged_by_an_older_verdict_is_refused(full, tmp_path, capsys):
+    """A sweep recorded before the statuses judged the joint ranges (no verdict_version in its
+    meta.json) is not resumed with chunks judged by the new rule: refused, exit 2, before any
+    work, naming why; this jaxdp's record carries the version, the chunks the joint ranges."""
+    out, _ = full
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["verdict_version"] == 2
+    with np.load(out / "results.npz") as z:
+        assert z["joint_range"].shape == (10, 4)
+        assert np.all(z["joint_range"][z["status"] == 0] <= 0)  # an ok case keeps within
+        assert np.all(np.any(z["joint_range"][z["status"] == 8] > 0, axis=1))
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    del meta["verdict_version"]
+    (old / "meta.json").write_text(json.dumps(meta))
+    before = sorted(os.listdir(old / "chunks"))
+    assert cli.main(ARGS + ["--out", str(old)]) == 2
+    err = capsys.readouterr().err
+    assert "holds a sweep judged by another verdict (its statuses do not judge the joint " \
+           "ranges): verdict_version 1, this jaxdp's 2" in err and "Traceback" not in err
+    assert sorted(os.listdir(old / "chunks")) == before
+
+
 @pytest.mark.parametrize("argv, match", [
     (["--n", "0"], "--n must be"), (["--tf-range", "2", "1"], "--tf-range must be"),
     (["--sway-deg", "95"], "--sway-deg must be a finite number >= 0 and < 90 deg"),

@@ -141,6 +141,17 @@ def test_status_codes_on_contrived_cases(search):
     r = chunk(cases.maneuver, cases.payload_mass, slow)
     assert list(np.asarray(r.status)) == [1, 1, 1] and np.all(np.isnan(r.tf_min))
     np.testing.assert_allclose(r.bounds.upper, SETTINGS.tf_range[1])
+    # a fold range ending at 0.5 rad, short of A's goal (validation bypassed): every tf's plan
+    # leaves it, so A is infeasible, each probe's violation at least the fold's distance past
+    # the end; B (its fold negative throughout) keeps its tf_min
+    short = P._replace(joint_upper=(P.joint_upper[0], P.joint_upper[1], 0.5, P.joint_upper[3]))
+    r = chunk(cases.maneuver, cases.payload_mass, short)
+    assert list(np.asarray(r.status)) == [1, 0, 1] and np.isnan(r.tf_min[0])
+    past = (float(cases.maneuver.qf[0, 2]) - 0.5) / ((0.5 - P.joint_lower[2]) / 2)
+    probed = np.asarray(r.violation_history[0])
+    probed = probed[np.isfinite(probed)]
+    assert probed.size > 0 and np.all(probed >= past * (1 - 1e-6))
+    assert float(r.tf_min[1]) == pytest.approx(float(search.tf_min[1]), rel=1e-10)
     # a NaN start (validation bypassed, as under jit): not finite; its neighbours unharmed
     bad = cases.maneuver._replace(q0=cases.maneuver.q0.copy())
     bad.q0[1, 0] = np.nan
@@ -167,14 +178,28 @@ def test_check_on_the_planning_grid(search):
     m = jaxdp.maneuver("A")
 
     @jax.jit
-    def both(tf):
-        rep, p = T.tf_constraints(tf, m, P, LNT, SETTINGS.bounds, check)
+    def both(tf, params):
+        rep, p = T.tf_constraints(tf, m, params, LNT, SETTINGS.bounds, check)
         mm = m._replace(tf=tf)
-        ref = limit_report(*resimulate(p.us, mm, P, check), LNT.steps, P, SETTINGS.bounds)
+        ref = limit_report(*resimulate(p.us, mm, params, check), LNT.steps, params,
+                           SETTINGS.bounds, us=p.us)
         return rep, ref
 
-    rep, ref = both(jnp.asarray(4.2))
+    rep, ref = both(jnp.asarray(4.2), P)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15), rep, ref)
+    assert np.all(rep.joint_range <= 0)
+    # the search's verdict judges the joint ranges: with the fold's range ending at 0.5 rad,
+    # short of A's goal (0.611 rad; validation bypassed), the plan is neither feasible nor ok,
+    # its violation the fold's distance past the end, a fraction of the half-span
+    short = P._replace(joint_upper=(P.joint_upper[0], P.joint_upper[1], 0.5, P.joint_upper[3]))
+    cut, ref = both(jnp.asarray(4.2), short)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15), cut, ref)
+    past = (float(m.qf[2]) - 0.5) / ((0.5 - P.joint_lower[2]) / 2)
+    assert float(cut.joint_range[2]) == pytest.approx(past, rel=1e-6)
+    assert not bool(cut.feasible) and not bool(cut.ok)
+    np.testing.assert_allclose(cut.constraints, rep.constraints, rtol=1e-12, atol=1e-15)
+    assert float(cut.violation) == pytest.approx(max(float(np.max(rep.constraints)), past),
+                                                 rel=1e-6)
     # the search with it lands where the 1 ms check's did (its bracket is 0.1 % wide)
     r = T.search_tf_batch(ABC, LNT, SETTINGS, P, progress=False, check_dt=check_dt)
     np.testing.assert_array_equal(r.status, search.status)
@@ -248,12 +273,15 @@ def test_cli_tf_search_json_and_files(search, tmp_path, capsys):
     np.testing.assert_allclose(s["tf_min_s"][:2], search.tf_min[:2], rtol=1e-12)
     assert s["tf_min_s"][2] is None
     for key in ("residual_sway_deg", "peak_velocity", "peak_acceleration", "binding",
-                "tf_warm_s", "feasible", "distance_m", "limits", "settings"):
+                "tf_warm_s", "feasible", "joint_range", "distance_m", "limits", "settings"):
         assert len(s[key]) == 3 or key in ("limits", "settings"), key
     assert all(tuple(v) == ("th1_dot_deg_s", "th2_dot_deg_s", "th3_dot_deg_s", "d4_dot_m_s")
                for v in s["peak_velocity"][:2]) and s["feasible"] == [True, True, False]
     np.testing.assert_allclose(list(s["peak_velocity"][0].values())[:3],
                                np.degrees(search.report.peak_velocity[0][:3]), rtol=1e-12)
+    np.testing.assert_allclose(list(s["joint_range"][1].values()),
+                               search.report.joint_range[1], rtol=1e-12)
+    assert max(s["joint_range"][1].values()) <= 0 and s["binding"][1].startswith("residual")
     assert s["settings"]["tf_range_s"] == list(SETTINGS.tf_range) and s["check_dt_s"] == 1e-3
     for kind in ("summary", "npz", "progress_png", "distance_png"):
         assert os.path.isfile(s["files"][kind]), kind

@@ -1,5 +1,6 @@
 """Verdicts that say what is true of the result: converged, valid, feasible, ok, the joint
-ranges in `jaxdp plan`'s verdict, the batch status and the statistics over every case."""
+ranges in `jaxdp plan`'s verdict, `LimitReport` and the batch status, and the statistics over
+every case."""
 
 import json
 
@@ -178,11 +179,12 @@ def test_case_status_takes_the_first_reason():
     g_ok = -np.ones(13)
     t, f = jnp.array(True), jnp.array(False)
 
-    def status(valid=t, plan_finite=t, sim_finite=t, **bumps):
+    def status(valid=t, plan_finite=t, sim_finite=t, joint_range=-np.ones(4), **bumps):
         g = g_ok.copy()
         for name, value in bumps.items():
             g[CONSTRAINT_NAMES.index(name.replace("_", " "))] = value
-        return int(case_status(valid, plan_finite, sim_finite, jnp.asarray(g)))
+        return int(case_status(valid, plan_finite, sim_finite, jnp.asarray(g),
+                               jnp.asarray(joint_range)))
 
     assert status() == 0
     assert STATUS[status(valid=f, plan_finite=f)] == "invalid input"
@@ -193,27 +195,36 @@ def test_case_status_takes_the_first_reason():
         "residual sway above tolerance"
     assert STATUS[status(terminal_error=1.0, acceleration_d4=3.0)] == "goal missed"
     assert STATUS[status(acceleration_d4=3.0, sway_th5=1.0)] == "limits exceeded"
-    assert STATUS[status(sway_th5=1.0)] == "sway above max_sway"
+    assert STATUS[status(sway_th5=1.0, joint_range=[-1, -1, -1, 0.01])] == "sway above max_sway"
+    assert STATUS[status(joint_range=[-1, -1, -1, 0.01])] == "joint range exceeded"
+    assert status(joint_range=[-1, 0.0, -1, -1]) == 0  # on a range's end is within it
+    assert STATUS[status(joint_range=[-1, np.nan, -1, -1])] == "simulation not finite"
+
+
+#: `AT_THE_END`'s maneuver: B's goal pose with the telescope fully in, C's sway to damp.
+END_POSE = jnp.asarray(np.r_[np.radians([45.0, 35.0, -93.0]), 0.0])
+AT_THE_END_M = jaxdp.Maneuver(END_POSE, END_POSE, jnp.asarray(3.5), C.sway0)
 
 
 @pytest.fixture(scope="module")
 def judged():
-    """Four cases judged by the batch path, validation bypassed (as under jit): B, B with tf
-    too short for its residual sway tolerance (LNT), an unphysical tf, a telescope out of
-    range."""
+    """Five cases judged by the batch path, validation bypassed (as under jit): B, B with tf
+    too short for its residual sway tolerance (LNT), an unphysical tf, a telescope goal out of
+    range, and `AT_THE_END_M`, whose plan pulls the telescope past its end."""
     ms = _stack(B, B._replace(tf=jnp.asarray(1.2)), B._replace(tf=jnp.asarray(-1.0)),
-                B._replace(qf=B.qf.at[3].set(10.0)))
+                B._replace(qf=B.qf.at[3].set(10.0)), AT_THE_END_M)
     cfg = jaxdp.PlannerConfig(steps=40, method="lnt")
     check = jaxdp.Check.with_step(0.02, 3.5, cfg.steps)
     run = chunk_planner(cfg, P, check)
-    out = jax.tree.map(np.asarray, run(Scenarios(ms, jnp.full(4, 495.0))))
+    out = jax.tree.map(np.asarray, run(Scenarios(ms, jnp.full(5, 495.0))))
     return BatchResult.from_arrays(out), out
 
 
 def test_the_batch_status_judges_the_result(judged):
     r, out = judged
-    assert [STATUS[int(s)] for s in r.status][2:] == ["invalid input", "invalid input"]
+    assert [STATUS[int(s)] for s in r.status][2:4] == ["invalid input", "invalid input"]
     assert STATUS[int(r.status[0])] == "ok" and bool(r.ok[0])
+    assert np.all(r.joint_range[0] <= 0)
     assert int(r.status[1]) != 0  # 1.2 s: too fast for B (limits, residual sway)
     assert float(r.violation[1]) > 0 and float(r.violation[0]) <= 0
     # the same verdict as check_plan's on the case's own plan
@@ -225,17 +236,44 @@ def test_the_batch_status_judges_the_result(judged):
     np.testing.assert_allclose(r.violation[1], rep.violation, rtol=1e-9)
 
 
+def test_the_batch_flags_a_plan_that_leaves_a_joint_range(judged):
+    """Within the limits and the tolerances, the plan whose telescope passes its end is
+    "joint range exceeded" beside B, which stays ok; its values are the single plan's
+    `check_plan` verdict (feasible and ok False, the reason and distance `jaxdp plan` words:
+    the exact least extension of the plan, `joint_extremes`)."""
+    r, _ = judged
+    assert STATUS[int(r.status[4])] == "joint range exceeded" and not bool(r.ok[4])
+    cfg = jaxdp.PlannerConfig(steps=40, method="lnt")
+    p = jaxdp.plan(AT_THE_END_M, P, cfg)
+    rep = jaxdp.check_plan(p.us, AT_THE_END_M, check=jaxdp.Check.with_step(0.02, 3.5, 40))
+    assert bool(rep.finite) and np.all(np.asarray(rep.constraints) <= 0)
+    assert not bool(rep.feasible) and not bool(rep.ok)
+    np.testing.assert_allclose(r.joint_range[4], rep.joint_range, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(r.violation[4], rep.violation, rtol=1e-9)
+    assert float(rep.violation) == pytest.approx(float(rep.joint_range[3]), rel=1e-12)
+    past = -float(joint_extremes(p.xs, p.us, p.h)[0][3])  # below d4's lower end, 0 m
+    assert past > 5e-3
+    half = (P.joint_upper[3] - P.joint_lower[3]) / 2
+    assert float(r.joint_range[4][3]) == pytest.approx(past / half, rel=1e-9)
+    assert np.all(r.joint_range[4][:3] <= 0)
+    assert joint_range_reasons(r.joint_range[4], P) == (f"joint range d4 exceeded by {past:.3g} m",)
+    # the quintic standing on the end keeps within it: not a "limits exceeded" of the move
+    assert bool(r.quintic_feasible[4])
+
+
 def test_statistics_cover_every_finite_case_and_name_the_worst(judged):
     r, _ = judged
     s = summarize(r)
-    assert s["n"] == 4 and s["ok"] == 1 and s["failures"] == 3
-    assert s["failed_cases"] == [1, 2, 3]
+    assert s["n"] == 5 and s["ok"] == 1 and s["failures"] == 4
+    assert s["failed_cases"] == [1, 2, 3, 4]
     assert s["failure_reasons"]["invalid input"] == 2
+    assert s["failure_reasons"]["joint range exceeded"] == 1
+    assert sum(s["failure_reasons"].values()) == s["failures"]
     ratio = np.max(r.ratio, axis=1)
-    # over the finite (physical) cases 0 and 1: the failed case's ratio is not hidden
-    assert s["finite"] == 2
-    assert s["ratio_max"] == pytest.approx(ratio[:2].max())
-    assert s["ratio_worst_case"] == int(np.argmax(ratio[:2]))
+    # over the finite (physical) cases 0, 1 and 4: the failed cases' ratio is not hidden
+    assert s["finite"] == 3
+    assert s["ratio_max"] == pytest.approx(ratio[[0, 1, 4]].max())
+    assert s["ratio_worst_case"] == [0, 1, 4][int(np.argmax(ratio[[0, 1, 4]]))]
     assert s["ok_ratio_max"] == pytest.approx(ratio[0]) and s["ok_ratio_worst_case"] == 0
 
 

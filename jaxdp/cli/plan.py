@@ -85,7 +85,8 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   judge the robust plan with the model's 495 kg, and terminal_state_error is the
   largest over the samples. With --shaper also shaper {kind, timing,
   design_payload_kg, tf_s, shaper_s, residual_sway_deg, ratio (to the quintic of
-  tf), feasible, limit_use {velocity, acceleration}; with --payload-range
+  tf), feasible (within the actuator limits and the joint ranges), limit_use
+  {velocity, acceleration}, joint_range {th1, .., d4}; with --payload-range
   residual_sway_deg_by_payload, ratio_by_payload, worst_ratio}.
 
 exit codes: 0 the plan is ok; 3 it is finite and its files are written, but not
@@ -186,20 +187,11 @@ def _judge_both(us, quintic_us, m, params, check, steps, bounds):
     from ..limits import limit_report
     from ..metrics import resimulate
 
-    metrics, trajectory = jax.vmap(lambda u: resimulate(u, m, params, check))(
-        jnp.stack([quintic_us, us]))
-    reports = jax.vmap(lambda mm, tt: limit_report(mm, tt, steps, params, bounds))(
-        metrics, trajectory)
+    both = jnp.stack([quintic_us, us])
+    metrics, trajectory = jax.vmap(lambda u: resimulate(u, m, params, check))(both)
+    reports = jax.vmap(lambda mm, tt, u: limit_report(mm, tt, steps, params, bounds, us=u))(
+        metrics, trajectory, both)
     return metrics, trajectory, reports
-
-
-@jax.jit
-def _joint_ranges(us, xs, h, params):
-    """How far the quintic's (0) and the plan's (1) joints go past their ranges over [0, tf],
-    exactly (`jaxdp.limits.joint_range_use`), shape (2, 4), as a 1-tuple."""
-    from ..limits import joint_range_use
-
-    return (jax.vmap(lambda u, x: joint_range_use(x, u, h, params))(us, xs),)
 
 
 @functools.partial(jax.jit, static_argnames=("check",))
@@ -262,16 +254,18 @@ def shaped_baseline(m, params, steps, kind, timing, payload_range=None) -> dict:
 
 @functools.partial(jax.jit, static_argnames=("check", "steps", "bounds"))
 def _judge_shaped(us, m, params, masses, check, steps, bounds):
-    """The shaped quintic's metrics and `LimitReport` on `params`, and its residual sway with
-    each of `masses` (M, 2)."""
+    """The shaped quintic's residual sway, finite flag, constraints, feasible (the actuator
+    limits and the joint ranges) and joint ranges (`LimitReport`) on `params`, and its
+    residual sway with each of `masses` (M, 2)."""
     from ..limits import limit_report
     from ..metrics import resimulate
 
     metrics, trajectory = resimulate(us, m, params, check)
-    report = limit_report(metrics, trajectory, steps, params, bounds)
+    report = limit_report(metrics, trajectory, steps, params, bounds, us=us)
     by_mass = jax.vmap(lambda w: resimulate(us, m, params._replace(m=w), check)[0]
                        .residual_sway)(masses)
-    return metrics.residual_sway, metrics.finite, report.constraints, report.feasible, by_mass
+    return (metrics.residual_sway, metrics.finite, report.constraints, report.feasible,
+            report.joint_range, by_mass)
 
 
 def _shaper_block(shaped, m, params, config, bounds, quintic_deg, robust, cache) -> dict:
@@ -282,7 +276,8 @@ def _shaper_block(shaped, m, params, config, bounds, quintic_deg, robust, cache)
     ms = m._replace(tf=jnp.asarray(tf, m.q0.dtype))
     check = Check.with_step(1e-3, tf, config.steps)
     masses = np.asarray(robust["payloads_kg"] if robust else [float(params.m)], float)
-    residual, finite, constraints, feasible, by_mass = (np.asarray(v) for v in compiled.call(
+    residual, finite, constraints, feasible, ranges, by_mass = (
+        np.asarray(v) for v in compiled.call(
         "judge-shaped", lambda *a: _judge_shaped(*a, check, config.steps, bounds),
         (jnp.asarray(shaped["us"]), ms, params, jnp.asarray(masses, m.q0.dtype)),
         (check, config.steps, bounds), cache))
@@ -298,6 +293,7 @@ def _shaper_block(shaped, m, params, config, bounds, quintic_deg, robust, cache)
         "limit_use": {kind: dict(zip(JOINT_NAMES, (constraints[sl] + 1.0).tolist()))
                       for kind, sl in (("velocity", slice(0, 4)),
                                        ("acceleration", slice(4, 8)))},
+        "joint_range": dict(zip(JOINT_NAMES, ranges.tolist())),
     }
     if robust:
         q = np.asarray(robust["residual_sway_deg"]["quintic"], float)
@@ -361,11 +357,7 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     for i, label in ((1, "DP plan"), (0, "quintic")):
         if not bool(metrics.finite[i]):
             raise PlanFailed(f"the simulation of the {label} is not finite for {where}")
-    # the joints against their ranges over [0, tf], exactly (a max over each trajectory)
-    ranges = np.asarray(compiled.call(
-        "joint-ranges", _joint_ranges, (jnp.stack([q_us, p.us]), jnp.stack([q_xs, p.xs]), p.h,
-                                        params), (), cache)[0])
-    within = np.all(ranges <= 0, axis=1)
+    ranges = reports.joint_range  # the joints against their ranges over [0, tf], exactly
 
     def pair(field, order):
         v = getattr(metrics, field)
@@ -379,9 +371,9 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
                   for i, label in enumerate(labels)}
            for kind, sl in (("velocity", slice(0, 4)), ("acceleration", slice(4, 8)))}
     feasibility = {
-        "quintic": bool(reports.feasible[0] and within[0]),
-        "dp": bool(reports.feasible[1] and within[1]),
-        "ok": {label: bool(reports.ok[i] and within[i]) for i, label in enumerate(labels)},
+        "quintic": bool(reports.feasible[0]),
+        "dp": bool(reports.feasible[1]),
+        "ok": {label: bool(reports.ok[i]) for i, label in enumerate(labels)},
         "violated": {label: [n for n, g in zip(CONSTRAINT_NAMES, reports.constraints[i])
                              if not g <= 0] + list(joint_range_reasons(ranges[i], params))
                      for i, label in enumerate(labels)},

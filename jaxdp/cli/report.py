@@ -1,10 +1,10 @@
 """What the commands print and write: the JSON summary, the tables, the verdict, the error line.
 
 Exit codes, the same for every command: `EXIT_OK` 0, every result ok (`jaxdp.limits`: finite,
-within the actuator limits and the sway and goal tolerances; ``plan``, ``evaluate`` and
-``cycle`` judge the joint ranges too); `EXIT_FAILED` 1, a plan or
-simulation that is not finite; `EXIT_USAGE` 2, bad input (argparse errors and values out of
-range, reported as ``jaxdp: error: <message>`` naming the flag, before any work);
+within the actuator limits and the joint ranges, and the sway and goal tolerances);
+`EXIT_FAILED` 1, a plan or simulation that is not finite; `EXIT_USAGE` 2, bad input (argparse
+errors and values out of range, reported as ``jaxdp: error: <message>`` naming the flag,
+before any work);
 `EXIT_NOT_OK` 3, the results are finite and written, but one is not ok (the summary's
 ``verdict`` says which tolerance or limit it misses).
 """
@@ -39,7 +39,7 @@ def verdict_json(plan, constraints, ok: bool, joint_range=None, params=None) -> 
     Args:
       plan: the plan (its finite, valid and converged flags).
       constraints: its `LimitReport.constraints`, shape (13,).
-      ok: its `LimitReport.ok` (the 13 constraints).
+      ok: its `LimitReport.ok` (the 13 constraints and the joint ranges).
       joint_range: its `jaxdp.limits.joint_range_use` against the ranges of `params`, shape
         (4,); None: the joint ranges are not judged.
       params: the crane of `joint_range`.

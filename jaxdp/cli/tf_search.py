@@ -28,7 +28,8 @@ EPILOG = """\
 A tf is feasible (its plan ok) when its joint rates and accelerations stay within the crane's
 limits (CraneParams.velocity_limit, acceleration_limit; assumed defaults: slew
 30 deg/s and 30 deg/s^2, lift 20 and 25, fold 25 and 30, telescope 0.8 m/s and
-1 m/s^2), its residual sway (max |th5|, |th6| over [tf, tf + 6 s], nonlinear model,
+1 m/s^2), its joints within their ranges over [0, tf] (CraneParams.joint_lower,
+joint_upper), its residual sway (max |th5|, |th6| over [tf, tf + 6 s], nonlinear model,
 <= 1 ms RK4) is at most --threshold, the sway during the maneuver at most --max-sway
 (if given) and the goal is reached (1e-3 rad or m). The search: Adam on log tf over an
 augmented Lagrangian of smooth surrogates from the quintic warm start, then a
@@ -36,7 +37,8 @@ bracketing bisection on the true metrics (jaxdp.search).
 
 output (unless --no-files), in --out DIR:
   summary.json            the JSON summary (also --json FILE, '-' = stdout)
-  results.npz             per-case arrays (tf_min, status, histories, scenarios)
+  results.npz             per-case arrays (tf_min, status, histories, constraints,
+                          joint_range, scenarios)
   search_progress.png     tf at each gradient step and polish probe, per maneuver
   tf_min_vs_distance.png  minimum tf against the boom tip's start-to-goal distance
 
@@ -44,10 +46,13 @@ JSON keys: names, tf_min [s] (one per maneuver; null if none), status (converged
   infeasible, iteration limit, not finite), status_code, tf_below (largest infeasible
   tf found below tf_min), tf_warm (quintic at the limits), tf_lower, tf_upper (search
   interval), residual_sway_deg [[th5, th6]], peak_velocity, peak_acceleration (SI, one
-  per joint), limit_use_velocity, limit_use_acceleration (peak / limit), peak_sway_deg,
-  binding (the constraint closest to its bound at tf_min), ok (every maneuver
-  converged), ok_each, feasible (the plan at tf_min within the actuator limits), gradient_steps,
-  probes, distance_m, settings, limits, seconds, device, files.
+  per joint), limit_use_velocity, limit_use_acceleration (peak / limit),
+  joint_range (how far each joint goes past its range over [0, tf], a fraction of
+  its half-span, <= 0 within), peak_sway_deg, binding (the constraint closest to
+  its bound at tf_min, a joint range included), ok (every maneuver converged),
+  ok_each, feasible (the plan at tf_min within the actuator limits and the joint
+  ranges), gradient_steps, probes, distance_m, settings, limits, seconds, device,
+  files.
 
 With --payload-range LO HI the plan at each tf is the robust plan for payloads in
 [LO, HI] kg (jaxdp.plan_robust, --samples, --placement, --robust-form) and it is
@@ -77,7 +82,8 @@ def add_parser(sub) -> None:
     defaults = PlannerConfig()
     t = sub.add_parser(
         "tf-search",
-        help="find the shortest feasible maneuver time tf (actuator limits, residual sway)",
+        help="find the shortest feasible maneuver time tf (actuator limits, joint ranges, "
+             "residual sway)",
         description="Minimum-time search: for each maneuver, the smallest tf whose DP plan "
         "stays within the actuator limits and leaves at most --threshold deg of residual sway "
         "(gradient-based, batched over maneuvers).",
@@ -180,7 +186,7 @@ def run(args) -> int:
 
     from .. import io
     from .._version import __version__
-    from ..limits import CONSTRAINT_NAMES
+    from ..limits import CONSTRAINT_NAMES, JOINT_RANGE_NAMES
     from ..model.kinematics import tip_distance
     from ..model.params import CraneParams
     from ..search import plots, tf
@@ -208,8 +214,10 @@ def run(args) -> int:
     joints = lambda a, order: [units.joint_dict(v, order) for v in np.asarray(a)]
     use = lambda a: [dict(zip(JOINT_NAMES, fl(v))) for v in a]
     cons = np.asarray(rep.constraints, np.float64)
-    binding = [CONSTRAINT_NAMES[int(np.nanargmax(c))] if np.isfinite(c).any() else None
-               for c in cons]
+    ranges = np.asarray(rep.joint_range, np.float64)
+    names_all = CONSTRAINT_NAMES + JOINT_RANGE_NAMES
+    binding = [names_all[int(np.nanargmax(c))] if np.isfinite(c).any() else None
+               for c in np.concatenate([cons, ranges], axis=1)]
     codes = np.asarray(r.status).astype(int)
     summary = {
         "command": "tf-search",
@@ -227,6 +235,7 @@ def run(args) -> int:
         "peak_acceleration": joints(rep.peak_acceleration, "acceleration"),
         "limit_use_velocity": use(cons[:, :4] + 1.0),
         "limit_use_acceleration": use(cons[:, 4:8] + 1.0),
+        "joint_range": use(ranges),
         "peak_sway_deg": rows(rep.peak_sway, units.DEG_PER_RAD),
         "binding": binding,
         "ok": bool(np.all(codes == 0)),
@@ -298,8 +307,8 @@ def run(args) -> int:
             violation_history=r.violation_history, smooth_history=r.smooth_history,
             residual_sway=rep.residual_sway, peak_velocity=rep.peak_velocity,
             peak_acceleration=rep.peak_acceleration, constraints=rep.constraints,
-            tf_warm=r.bounds.quintic, distance=distance, q0=np.asarray(m.q0),
-            qf=np.asarray(m.qf), sway0=np.asarray(m.sway0),
+            joint_range=rep.joint_range, tf_warm=r.bounds.quintic, distance=distance,
+            q0=np.asarray(m.q0), qf=np.asarray(m.qf), sway0=np.asarray(m.sway0),
             payload_mass=np.asarray(scen.payload_mass), **(sim or {}))
         labels = names if len(names) <= 12 else None
         plots.plot_search_progress(r, files["progress_png"], labels=labels)

@@ -288,7 +288,7 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
         xs = simulate(x0, us, h, p, substeps)
         d = jax.vmap(lambda x: body_distances(x, site, p, radii))(xs)
         metrics, trajectory = resimulate(us, m, p, check)
-        report = limit_report(metrics, trajectory, steps, p, bounds)
+        report = limit_report(metrics, trajectory, steps, p, bounds, us=us)
         # between the steps and after tf: the check's own fine trajectory
         fine = jax.vmap(lambda x: body_distances(x, site, p, radii).min())(trajectory.x)
         finite = (metrics.finite & jnp.all(jnp.isfinite(d)) & jnp.all(jnp.isfinite(fine))

@@ -14,7 +14,10 @@ crane is not physical (`jaxdp.model.validity`); 2 the plan is not finite; 3 the 
 of the plan or the quintic is not finite; 4 residual sway above the tolerance
 (`SafetyBounds.residual_sway_deg`, 0.5 deg by default); 5 the goal missed (a joint's terminal
 error above `SafetyBounds.terminal_tol`); 6 the actuator limits exceeded; 7 the sway during
-the maneuver above `SafetyBounds.max_sway_deg` (where set). `ok` is status == 0. Whether
+the maneuver above `SafetyBounds.max_sway_deg` (where set); 8 a joint past its range
+(`CraneParams.joint_lower` .. `joint_upper`) somewhere on [0, tf], judged exactly
+(`jaxdp.limits.joint_range_use`, in `LimitReport.joint_range`). `ok` is status == 0, the
+same verdict as `jaxdp.check_plan`'s `ok` on the case's own plan. Whether
 the optimizer converged is reported beside it (`converged`), not in it: a plan whose loop
 stopped early but that meets the tolerances is ok. The values of a failed case are kept as
 they came (NaN included) for inspection; `summarize` reports the ratio statistics over every
@@ -44,6 +47,7 @@ from .scenarios import Scenarios, validate_scenarios
 __all__ = [
     "BatchResult",
     "STATUS",
+    "VERDICT_VERSION",
     "case_status",
     "plan_batch",
     "summarize",
@@ -59,7 +63,11 @@ __all__ = [
 #: Meaning of `BatchResult.status`.
 STATUS = {0: "ok", 1: "invalid input", 2: "plan not finite", 3: "simulation not finite",
           4: "residual sway above tolerance", 5: "goal missed", 6: "limits exceeded",
-          7: "sway above max_sway"}
+          7: "sway above max_sway", 8: "joint range exceeded"}
+#: The version of the rule `STATUS` is judged by, recorded with a sweep's chunks
+#: (`jaxdp.fleet.sweep`): 2 judges the joint ranges (status 8); 1, recorded as no version,
+#: did not.
+VERDICT_VERSION = 2
 
 
 class BatchResult(NamedTuple):
@@ -72,9 +80,13 @@ class BatchResult(NamedTuple):
       terminal_error: |x_N - x_f| of the plan's own rollout (B,).
       terminal_joint_error: max |q(tf) - qf| in the check (B,) [rad or m].
       peak_velocity: max |joint rate| per joint (B, 4).
-      violation: the plan's largest normalized constraint (`jaxdp.limits`; <= 0: ok) (B,).
-      quintic_feasible: the quintic of the same maneuver is within the actuator limits (B,)
-        (where it is not, tf is shorter than the actuators allow for the move).
+      violation: the plan's largest normalized constraint, the joint ranges' included
+        (`jaxdp.limits.LimitReport.violation`; <= 0: ok) (B,).
+      quintic_feasible: the quintic of the same maneuver is within the actuator limits and
+        the joint ranges (B,) (where it is not, tf is shorter than the actuators allow for the
+        move: a quintic between poses within the ranges keeps within them).
+      joint_range: how far each joint of the plan goes past its range over [0, tf], a
+        fraction of the range's half-span (`LimitReport.joint_range`; <= 0 within) (B, 4).
       iterations: DP passes taken (B,); converged: the optimizer met its tolerance (B,) bool
         (`Plan.converged`; not part of `ok`).
       status: (B,) int, see `STATUS`; ok: status == 0.
@@ -94,6 +106,7 @@ class BatchResult(NamedTuple):
     us: Float[np.ndarray, "B N 4"] | None = None
     violation: Float[np.ndarray, " B"] | None = None
     quintic_feasible: Bool[np.ndarray, " B"] | None = None
+    joint_range: Float[np.ndarray, "B 4"] | None = None
 
     @classmethod
     def from_arrays(cls, arrays: dict) -> BatchResult:
@@ -102,13 +115,14 @@ class BatchResult(NamedTuple):
         return cls(**fields, ok=np.asarray(arrays["status"]) == 0)
 
 
-def case_status(valid, plan_finite, simulated_finite, constraints):
+def case_status(valid, plan_finite, simulated_finite, constraints, joint_range):
     """`STATUS` of one case from its verdict's parts: the first that applies (the module
-    docstring), 0 if none; `constraints` the plan's `LimitReport.constraints`."""
+    docstring), 0 if none; `constraints` and `joint_range` the plan's `LimitReport`'s."""
     g = constraints
     met = lambda group: jnp.all(g[group] <= 0.0)
-    conditions = (~valid, ~plan_finite, ~(simulated_finite & jnp.all(jnp.isfinite(g))),
-                  ~met(RESIDUAL_SWAY), ~met(TERMINAL), ~met(ACTUATORS), ~met(SWAY))
+    finite = simulated_finite & jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(joint_range))
+    conditions = (~valid, ~plan_finite, ~finite, ~met(RESIDUAL_SWAY), ~met(TERMINAL),
+                  ~met(ACTUATORS), ~met(SWAY), ~jnp.all(joint_range <= 0.0))
     status = jnp.array(0)
     for code in range(len(conditions), 0, -1):  # the first condition wins
         status = jnp.where(conditions[code - 1], code, status)
@@ -127,14 +141,16 @@ def _verdict(dp: Plan, m, p: CraneParams, config: PlannerConfig, check: Check,
              keep_plans: bool, bounds: SafetyBounds):
     """A case's row of `BatchResult` (but `ok`) from its plan `dp`, judged with crane `p`."""
     # The plan and its quintic (the planner's nominal input) judged in one vmapped call.
+    both_us = jnp.stack([dp.us, dp.nominal_us])
     metrics, trajectory = jax.vmap(
         lambda xs, us: judge(xs, us, m, p, check, config.substeps, config.unroll)
-    )(jnp.stack([dp.xs, dp.nominal_xs]), jnp.stack([dp.us, dp.nominal_us]))
+    )(jnp.stack([dp.xs, dp.nominal_xs]), both_us)
     md, mq = jax.tree.map(lambda v: v[0], metrics), jax.tree.map(lambda v: v[1], metrics)
-    reports = jax.vmap(lambda mm, tt: limit_report(mm, tt, config.steps, p, bounds))(
-        metrics, trajectory)
+    reports = jax.vmap(lambda mm, tt, us: limit_report(mm, tt, config.steps, p, bounds,
+                                                       us=us))(metrics, trajectory, both_us)
     report = jax.tree.map(lambda v: v[0], reports)
-    status = case_status(dp.valid, dp.finite, md.finite & mq.finite, report.constraints)
+    status = case_status(dp.valid, dp.finite, md.finite & mq.finite, report.constraints,
+                         report.joint_range)
     out = dict(
         residual_sway=md.residual_sway,
         quintic_residual_sway=mq.residual_sway,
@@ -144,6 +160,7 @@ def _verdict(dp: Plan, m, p: CraneParams, config: PlannerConfig, check: Check,
         peak_velocity=md.peak_velocity,
         violation=report.violation,
         quintic_feasible=reports.feasible[1],
+        joint_range=report.joint_range,
         iterations=dp.iterations,
         converged=dp.converged,
         status=status,

@@ -5,14 +5,17 @@ as it goes.
 chunk by chunk on the batching engine (`jaxdp.batching.map_chunks`, the chunk function of
 `jaxdp.fleet.plan_batch`) and keeps each chunk in a `jaxdp.batching.ChunkStore`
 (`chunks/chunk_NNNNNN.npz`, each written whole or not at all) as soon as it is done.
-`meta.json` records the settings and their hash (`settings_hash`), which every chunk records
-too. Run again on the same folder with the same settings, an interrupted sweep resumes and
-loses nothing: leftover temporary files are removed, the chunks present are verified
-(`jaxdp.batching.ChunkStore.scan`: index, bounds, settings hash, checksum) and kept, and the
-missing ones and any invalid one (truncated, garbage, another run's or another index's, named
-in a warning) are planned; different settings are refused (`SweepMismatch`, a clear error,
-not a silent mix). At the end: `results.npz` (scenarios and per-case results of all chunks),
-`summary.json` and `histograms.png`.
+`meta.json` records the settings, the version of the rule the cases' statuses are judged by
+(`verdict_version`, `jaxdp.fleet.batch.VERDICT_VERSION`) and their hash (`settings_hash`),
+which every chunk records too. Run again on the same folder with the same settings, an
+interrupted sweep resumes and loses nothing: leftover temporary files are removed, the chunks
+present are verified (`jaxdp.batching.ChunkStore.scan`: index, bounds, settings hash,
+checksum) and kept, and the missing ones and any invalid one (truncated, garbage, another
+run's or another index's, named in a warning) are planned; different settings are refused
+(`SweepMismatch`, a clear error, not a silent mix), and so is a folder whose statuses were
+judged by another rule (a sweep written before the statuses judged the joint ranges records
+no `verdict_version`): its chunks would mix two verdicts. At the end: `results.npz`
+(scenarios and per-case results of all chunks), `summary.json` and `histograms.png`.
 
 With ``evaluate="mujoco"`` or ``"mjx"`` each chunk's DP plans and quintics are also executed in
 the simulator (`jaxdp.fleet.evaluate_batch`: a 60 Hz command, linear interpolation, default
@@ -49,6 +52,7 @@ from ..simulator.execute import SIMULATORS
 from ..simulator.feedforward import COMMANDS
 from .batch import (
     STATUS,
+    VERDICT_VERSION,
     BatchResult,
     auto_chunk_size,
     batch_check,
@@ -106,7 +110,7 @@ class SweepSettings(NamedTuple):
         `payload_range`).
       tolerance_deg: a case is ok when its residual sway on the equations is at most this
         [deg] (`jaxdp.limits.SafetyBounds.residual_sway_deg`), its goal reached and its
-        plan within the actuator limits (`jaxdp.fleet.STATUS`).
+        plan within the actuator limits and the joint ranges (`jaxdp.fleet.STATUS`).
     """
 
     scenarios: RandomScenarios
@@ -237,14 +241,18 @@ class SweepSettings(NamedTuple):
 
 def settings_hash(meta: dict) -> str:
     """The identity of a sweep's results: a hash of its settings and chunking (meta.json's
-    ``settings``, ``chunk`` and ``n_chunks``), recorded in meta.json and in every chunk."""
+    ``settings``, ``chunk`` and ``n_chunks``) and of its ``verdict_version`` where recorded
+    (a record without one, an older sweep's, hashes as it did), recorded in meta.json and in
+    every chunk."""
     key = {k: meta.get(k) for k in ("settings", "chunk", "n_chunks")}
+    if "verdict_version" in meta:
+        key["verdict_version"] = meta["verdict_version"]
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _meta(settings: SweepSettings, chunk: int, n_chunks: int) -> dict:
     meta = {"settings": settings.to_json(), "chunk": chunk, "n_chunks": n_chunks,
-            "jaxdp_version": __version__}
+            "verdict_version": VERDICT_VERSION, "jaxdp_version": __version__}
     meta["settings_hash"] = settings_hash(meta)
     return meta
 
@@ -278,6 +286,19 @@ def _refuse_other_settings(old: dict, meta: dict, out_dir: str) -> None:
         f"--out {out_dir} holds a sweep with other settings ({', '.join(sorted(diff)) or 'chunk'}"
         f" differ; chunk {old.get('chunk')} vs {meta['chunk']}): use another --out, or delete it"
     )
+
+
+def _refuse_other_verdict(old: dict, out_dir: str) -> None:
+    """Refuse a folder whose cases were judged by another `VERDICT_VERSION` (none recorded:
+    version 1, before the statuses judged the joint ranges)."""
+    was = old.get("verdict_version", 1)
+    if was == VERDICT_VERSION:
+        return
+    what = " (its statuses do not judge the joint ranges)" if was == 1 else ""
+    raise SweepMismatch(
+        f"--out {out_dir} holds a sweep judged by another verdict{what}: verdict_version "
+        f"{was}, this jaxdp's {VERDICT_VERSION}; its chunks cannot be resumed: use another "
+        "--out, or delete it")
 
 
 @contextlib.contextmanager
@@ -344,6 +365,7 @@ def _run_sweep(settings: SweepSettings, out_dir: str, *, progress: bool, devices
     plan = batching.chunking(s.scenarios.n, chunk, mesh.devices.size)
     meta = _meta(s, plan.size, plan.count)
     if old is not None:  # before drawing the cases: refused at once
+        _refuse_other_verdict(old, out_dir)
         _refuse_other_settings(old, meta, out_dir)
     scen = draw() if scen is None else scen
     check = batch_check(scen, config, s.check_dt)

@@ -38,7 +38,8 @@ class GridResult(NamedTuple):
 
     Attributes:
       tf: the grid, shape (B, G) [s].
-      violation: max normalized constraint of the plan at each point (inf if not finite),
+      violation: max normalized constraint of the plan at each point, the joint ranges'
+        included (`LimitReport.violation`; inf if not finite),
         shape (B, G); feasible: violation <= 0, shape (B, G).
       constraints: every normalized constraint, shape (B, G, 13) (`CONSTRAINT_NAMES`).
       tf_min: the smallest feasible grid point (NaN if none), shape (B,).

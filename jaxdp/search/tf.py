@@ -3,11 +3,13 @@
 For a maneuver (q0, qf, initial sway) and a planner (`PlannerConfig`, N fixed, h = tf / N),
 find the smallest maneuver time tf whose DP plan is **ok** (`jaxdp.limits`; in this module
 a tf is called feasible when its plan is ok): joint rates and accelerations within
-`CraneParams.velocity_limit` / `acceleration_limit`, residual
-sway at most `SafetyBounds.residual_sway_deg` (default 0.5 deg) on the nonlinear model,
-optionally the sway during the maneuver at most `max_sway_deg`, and the goal reached:
+`CraneParams.velocity_limit` / `acceleration_limit`, the joints within their ranges over
+[0, tf], residual sway at most `SafetyBounds.residual_sway_deg` (default 0.5 deg) on the
+nonlinear model, optionally the sway during the maneuver at most `max_sway_deg`, and the goal
+reached:
 
-    minimize tf  subject to  g_i(tf) = value_i(plan(tf)) / bound_i - 1 <= 0,  i = 1..13.
+    minimize tf  subject to  g_i(tf) = value_i(plan(tf)) / bound_i - 1 <= 0,  i = 1..13,
+                             and every joint within its range (`LimitReport.joint_range`).
 
 **Derivatives.** Every g_i is a differentiable function of tf through the quintic nominal,
 the linearization, the DP (or its closed-form Gramian solve) and the nonlinear rollout:
@@ -42,11 +44,13 @@ the true metrics:
    minimum, and a step leaving the bracket is a bisection. A case stops when |d s| < `xtol`
    (or after `iterations` steps). In 1-D this is Newton's method on the binding constraint:
    a few steps from the warm start.
-3. *Polish* with the true metrics: every iteration's plan (gradient steps included) updates a
-   bracket, the smallest feasible tf (hi) and the largest infeasible tf below it (lo); probes
-   continue by Newton on the true violation (with the smooth slope of the binding constraint)
-   aimed rtol / 3 past the root, the secant or bisection inside a bracket, until
-   hi / lo - 1 <= `rtol` (0.1 %). The answer tf_min = hi is always verified feasible.
+3. *Polish* with the true metrics (`LimitReport.ok`, the joint ranges included: they have no
+   smooth surrogate, so the gradient phase does not see them): every iteration's plan
+   (gradient steps included) updates a bracket, the smallest feasible tf (hi) and the largest
+   infeasible tf below it (lo); probes continue by Newton on the true violation (with the
+   smooth slope of the binding constraint; none where a joint range binds) aimed rtol / 3
+   past the root, the secant or bisection inside a bracket, until hi / lo - 1 <= `rtol`
+   (0.1 %). The answer tf_min = hi is always verified feasible.
 
 **True metrics**: the plan re-simulated on the nonlinear model with RK4 steps of at most
 `check_dt` (1 ms by default) over [0, tf] and the 6 s residual window (`jaxdp.metrics`); where
@@ -206,7 +210,8 @@ class SearchResult(NamedTuple):
       tf_min: the shortest verified-feasible tf [s] (NaN if none found), shape ().
       status: `STATUS` code, shape () int.
       tf_below: the largest tf found infeasible below tf_min (0 if none), shape ().
-      report: `LimitReport` of the plan at tf_min (residual sway, peaks, constraints).
+      report: `LimitReport` of the plan at tf_min (residual sway, peaks, constraints, joint
+        ranges).
       bounds: `TimeBounds` (warm start, interval).
       tf_history: the tf of each iteration (entry 0 the warm start; NaN once stopped),
         shape (iterations + polish_steps,).
@@ -326,7 +331,7 @@ def _report(us, xss, plan_finite, m, rows, config, bounds, check):
 
     def one(xs, params):
         metrics, trajectory = judge(xs, us, m, params, check, config.substeps, config.unroll)
-        report = limit_report(metrics, trajectory, config.steps, params, bounds)
+        report = limit_report(metrics, trajectory, config.steps, params, bounds, us=us)
         finite = report.finite & plan_finite
         return report._replace(finite=finite, feasible=report.feasible & finite,
                                ok=report.ok & finite,
@@ -599,7 +604,10 @@ def _search(m, params, config, settings, check, form="samples"):
         else:
             s_g, opt_state, left, right = st.s, st.opt_state, st.left, st.right
             n_grad, grad_next = st.n_grad, false
-        slope = dg[jnp.argmax(rep.constraints)]  # the true binding constraint's
+        # the true binding constraint's slope; a joint range has no smooth surrogate (NaN:
+        # the polish takes no Newton step from it)
+        binds_range = jnp.max(rep.joint_range) >= jnp.max(rep.constraints)
+        slope = jnp.where(binds_range, jnp.nan, dg[jnp.argmax(rep.constraints)])
         s_p, step = _polish_step(st, t, feas, slope, settings, log_lo, log_hi)
         n_polish = st.n_polish + ~in_grad
         phase = jnp.where(grad_next, 0, 1)
