@@ -103,7 +103,8 @@ class ReplanConfig(NamedTuple):
         otherwise carries into the residual). The default 0.01 measured best of 0.005, 0.01
         and 0.02 in MuJoCo over random scenarios with 0.1 deg of noise (min_horizon 0.25 s:
         p95 of the residual over the quintic's 0.39 %, against 0.42 % and 0.60 %;
-        experiments/fleet_closed_loop.py).
+        experiments/fleet_closed_loop.py), and of 0.007, 0.01 and 0.015 at min_horizon 0.1 s
+        (0.35, 0.34 and 0.42 %; experiments/observer_study.py).
       interpolation: how the solution's inputs are applied between replans: "linear"
         (default: interpolated linearly between the midpoints of its steps, so the joints'
         accelerations change smoothly and servos see no step every M-th of the horizon) or
