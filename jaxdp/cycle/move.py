@@ -63,7 +63,6 @@ from ..limits import (
     CONSTRAINT_NAMES,
     SafetyBounds,
     joint_range_reasons,
-    joint_range_use,
     limit_report,
 )
 from ..metrics import Check, resimulate
@@ -276,7 +275,8 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
     """The plan's rollout on the plan's grid (the planner's RK4 steps) for each payload mass
     (M, N + 1, 12) and every body's distance to every obstacle at every step of it
     (M, N + 1, 3, n); its check (`resimulate`: the residual sway (M, 2)), normalized
-    constraints (M, 13), whether all of it is finite (M,), and the least distance of any body
+    constraints (M, 13), the joints against their ranges over [0, tf] (M, 4;
+    `LimitReport.joint_range`), whether all of it is finite (M,), and the least distance of any body
     to any obstacle over the check's fine trajectory (M,) with its time (M,)."""
     from ..integrate import simulate
 
@@ -293,8 +293,8 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
         fine = jax.vmap(lambda x: body_distances(x, site, p, radii).min())(trajectory.x)
         finite = (metrics.finite & jnp.all(jnp.isfinite(d)) & jnp.all(jnp.isfinite(fine))
                   & report.finite)
-        return (xs, d, metrics.residual_sway, report.constraints, finite, fine.min(),
-                trajectory.t[jnp.argmin(fine)])
+        return (xs, d, metrics.residual_sway, report.constraints, report.joint_range, finite,
+                fine.min(), trajectory.t[jnp.argmin(fine)])
 
     return jax.vmap(one)(masses)
 
@@ -302,14 +302,11 @@ def _judge(us, m, params, masses, site, radii, check, steps, bounds, substeps):
 _judge_jit = jax.jit(_judge, static_argnames=("check", "steps", "bounds", "substeps"))
 
 
-def _geometry(xs, us, h, params, vertices):
-    """The plan's joints against their ranges over [0, tf] (`joint_range_use`, (4,)) and
-    their distance from the path's polyline at each step ((N + 1,), `path_distance`)."""
-    distance = jax.vmap(lambda x: path_distance(x[state.JOINTS], vertices))(xs)
-    return joint_range_use(xs, us, h, params), distance
-
-
-_geometry_jit = jax.jit(_geometry)
+@jax.jit
+def _path_deviation(xs, vertices):
+    """The plan's joints' distance from the path's polyline at each step ((N + 1,),
+    `path_distance`)."""
+    return jax.vmap(lambda x: path_distance(x[state.JOINTS], vertices))(xs)
 
 
 def _padded(via_points) -> np.ndarray:
@@ -512,7 +509,7 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
         masses = np.unique(np.concatenate([np.asarray(samples.params.m, float),
                                            np.linspace(*payload_range, RANGE_PAYLOADS)]))
     check = check if check is not None else Check.with_step(1e-3, timed.tf, steps)
-    xs, d, residual, g, finite, fine, fine_t = (np.asarray(v) for v in _judge_jit(
+    xs, d, residual, g, by_mass, finite, fine, fine_t = (np.asarray(v) for v in _judge_jit(
         constrained.plan.us, m, params, jnp.asarray(masses, dtype), site, path_config.radii,
         check=check, steps=steps, bounds=bounds, substeps=config.substeps))
     by_step = d.min(axis=(2, 3))  # (M, N + 1)
@@ -526,8 +523,9 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
     finite = finite and math.isfinite(min_clearance_check)
     collision_free = finite and min_clearance > 0.0 and min_clearance_check > 0.0
     plan = constrained.plan
-    ranges, deviation = (np.asarray(v) for v in _geometry_jit(
-        plan.xs, plan.us, plan.h, params, jnp.asarray(vertices, dtype)))
+    # the joints do not depend on the payload: every sample's check judges the same ranges
+    ranges = by_mass.max(axis=0)
+    deviation = np.asarray(_path_deviation(plan.xs, jnp.asarray(vertices, dtype)))
     feasible = bool(constrained.feasible) and bool(np.all(ranges <= 0))
     worst = g.max(axis=0)
     reasons = tuple(
