@@ -13,7 +13,8 @@ Writes results/observer_study.json and .md; about 6 minutes a setting for 60 sce
 2-core CPU.
 
     python experiments/observer_study.py [--n 60] [--seed 0]
-        [--settings kalman:0.03 fixed:0.01 fixed:0.01,min_horizon=0.15]
+        [--settings kalman:0.03 fixed:0.01 fixed:0.01,min_horizon=0.15
+                    kalman:0.01,bias_noise=0.03 fixed:0.01,noise_deg=0,noise_rate_deg_s=0]
 """
 
 from __future__ import annotations
@@ -30,10 +31,11 @@ from jaxdp.simulator.servo import ServoGains, servo_gains, servo_model
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
 
 
-def _setting(text: str) -> ReplanConfig:
+def _setting(text: str) -> tuple[ReplanConfig, Sensor]:
     """kalman:Q or fixed:ALPHA, optionally followed by ,field=value for other ReplanConfig
-    fields (min_horizon=0.15)."""
+    fields (min_horizon=0.15, bias_noise=0.03) or the sensor's (noise_deg=0)."""
     head, *extra = text.split(",")
+    sensor = Sensor()
     kind, value = head.split(":")
     base = ReplanConfig(estimator=EstimatorConfig(*F.RANGE))
     if kind == "kalman":
@@ -44,8 +46,11 @@ def _setting(text: str) -> ReplanConfig:
         raise SystemExit(f"--settings: kalman:Q or fixed:ALPHA, not {text!r}")
     for item in extra:
         field, number = item.split("=")
-        base = base._replace(**{field: float(number)})
-    return base.validate()
+        if field in Sensor._fields:
+            sensor = sensor._replace(**{field: type(getattr(sensor, field))(float(number))})
+        else:
+            base = base._replace(**{field: float(number)})
+    return base.validate(), sensor.validate()
 
 
 def main():
@@ -75,10 +80,10 @@ def main():
     quintic, nominal, _ = F._plans(maneuvers, params)
     base, _ = F._run(model, "open-loop", quintic, maneuvers, params, mass, kp, kv, keys, sensor)
     rows, table = [], []
-    for name, config in configs.items():
+    for name, (config, sensed) in configs.items():
         C.log(name)
         start = time.perf_counter()
-        out = F._execute(model, "mpc", nominal, maneuvers, params, mass, kp, kv, keys, sensor,
+        out = F._execute(model, "mpc", nominal, maneuvers, params, mass, kp, kv, keys, sensed,
                          config)
         r = np.asarray(out.residual_sway.max(axis=1) / base)
         # the command's peak joint acceleration over each 60 Hz tick, as a share of the limit

@@ -165,6 +165,7 @@ def test_vmap_over_payload_equals_a_loop(planned):
     (ReplanConfig(interpolation="cubic"), "interpolation"),
     (ReplanConfig(observer="luenberger"), "observer"),
     (ReplanConfig(process_noise=0.0), "process_noise"),
+    (ReplanConfig(bias_noise=-0.1), "bias_noise"),
     (ReplanConfig(planner=jaxdp.PlannerConfig(steps=1)), "steps"),
     (EstimatorConfig(low=0.0), "low"), (EstimatorConfig(high=200.0), "high"),
     (EstimatorConfig(candidates=1), "candidates"),
@@ -244,3 +245,67 @@ def test_the_kalman_observer_tracks_the_sway_closer_than_the_sensor_and_the_fixe
     angles = [0, 2]
     assert np.all(errors["kalman"][angles] < 0.25 * noise), errors
     assert np.all(errors["kalman"][angles] < errors["fixed"][angles]), errors
+
+
+def test_the_bias_states_find_a_constant_sway_acceleration_offset():
+    """The augmented filter (`bias_noise` > 0) on the sway linearized at rest at B's goal,
+    driven by a constant offset of both sway accelerations that its model does not have,
+    sampled with the sensor's noise: G is the exact effect of a constant acceleration over a
+    tick on each (angle, rate) pair, and the bias estimate settles on the offset."""
+    from jaxdp.control import observer
+    from jaxdp.control.loop import predict_forward
+    from jaxdp.model import state
+
+    tick = SUB * (1.0 / (60.0 * SUB))
+    G = observer.bias_input(tick)
+    # on a double integrator (angle, rate) a constant acceleration a adds (a t^2 / 2, a t)
+    np.testing.assert_allclose(G @ jnp.array([2.0, -3.0]),
+                               [tick**2, 2 * tick, -1.5 * tick**2, -3 * tick], rtol=1e-14)
+    x_goal = jaxdp.model.maneuvers.goal_state(B)
+    zero = jnp.zeros((SUB, 4))
+    F = jax.jacfwd(lambda s: predict_forward(x_goal.at[state.SWAY].set(s), zero, tick / SUB,
+                                             P)[state.SWAY])(x_goal[state.SWAY])
+    Fa = jnp.block([[F, G], [jnp.zeros((2, 4)), jnp.eye(2)]])
+    Qa = jax.scipy.linalg.block_diag(observer.process_noise(0.01, tick),
+                                     observer.bias_noise(0.01, tick))
+    R = observer.sensor_noise(SENSOR.sigma()[state.SWAY])
+    offset = jnp.deg2rad(jnp.array([1.0, -0.8]))  # [rad/s^2]
+    noise = jax.random.normal(jax.random.key(0), (1200, 4)) * jnp.sqrt(jnp.diag(R))[None]
+
+    def tick_(carry, sample_noise):  # 20 s of ticks
+        true, z, cov = carry
+        gain, cov = observer.kalman_correct(cov, R)
+        z = z + gain @ (true + sample_noise - z[:4])
+        return (F @ true + G @ offset, Fa @ z, observer.kalman_predict(cov, Fa, Qa)), None
+
+    start = (jnp.zeros(4), jnp.zeros(6), jnp.diag(jnp.array([0, 0, 0, 0, 1e-4, 1e-4])))
+    (_, z, cov), _ = jax.lax.scan(tick_, start, noise)
+    # within three of the filter's own standard deviations (about 0.04 deg/s^2 from the
+    # sensor's noise), which are a small part of the offset
+    sigma = np.sqrt(np.diag(cov)[4:])
+    assert np.all(sigma < 0.1 * np.abs(offset)), sigma
+    assert np.all(np.abs(z[4:] - offset) < 3 * sigma), (z[4:], offset, sigma)
+    np.testing.assert_allclose(z[4:], offset, rtol=0.15)
+    # with no bias states the correction is the four-state one
+    gain4, after4 = observer.kalman_correct(cov[:4, :4], R)
+    gain6, after6 = observer.kalman_correct(cov.at[:4, 4:].set(0).at[4:, :4].set(0), R)
+    np.testing.assert_allclose(gain6[:4], gain4, rtol=1e-12)
+    np.testing.assert_allclose(gain6[4:], 0.0, atol=1e-15)
+    np.testing.assert_allclose(after6[:4, :4], after4, rtol=1e-12)
+
+
+def test_the_bias_states_absorb_a_systematic_model_error(planned):
+    """Replanning on the plan's 495 kg crane (no payload estimate) while the crane carries
+    700 kg: the model's error is systematic, not white. With bias states the Kalman filter's
+    sway is closer to the true sway than without them at the same process noise."""
+    from jaxdp.model import state
+
+    errors = {}
+    for bias in (0.0, 0.3):
+        cfg = ReplanConfig(planner=TICK_SOLVER, estimate=False, observer="kalman",
+                           process_noise=0.003, bias_noise=bias)
+        run = _loop(planned.us, 700.0, config=cfg, key=3)
+        true = run.x[:-1:SUB][:, state.SWAY]
+        errors[bias] = np.sqrt(np.mean(np.asarray(run.info["sway"] - true)[60:] ** 2, axis=0))
+        assert ("bias" in run.info) == (bias > 0)
+    assert np.all(errors[0.3] < errors[0.0]), errors

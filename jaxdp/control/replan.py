@@ -8,7 +8,8 @@ the latency handled by prediction: by a fixed gain `observer_gain` on each compo
 (`observer="fixed"`, the default), or by a Kalman filter on the four sway states (th5, th5',
 th6, th6'; `observer="kalman"`, `jaxdp.control.observer`): their covariance carried through
 the model's Jacobian over each tick, grown by a white sway-acceleration noise of density
-`process_noise` (what the model does not know), and the gain weighing it against the sensor's
+`process_noise` (what the model does not know), optionally with two states of a wandering
+offset of the sway accelerations (`bias_noise`), and the gain weighing it against the sensor's
 noise, so that the precise rate samples steady the angles through the dynamics. In the model
 the filter tracks the sway several times closer than the fixed gain; in MuJoCo, where the
 servos and the physics depart from the model systematically, it measured worse
@@ -98,6 +99,12 @@ class ReplanConfig(NamedTuple):
         (> 0; default 0.01, the best of those measured): each tick adds
         q^2 (tick^3 / 3, tick^2 / 2; tick^2 / 2, tick) to each angle's and rate's covariance.
         Larger follows the model's errors faster and filters the noise less.
+      bias_noise: the Kalman filter's sway-acceleration bias: a random walk of this density
+        q_b [deg/s^2/sqrt(s)] on an offset of each sway acceleration that the filter
+        estimates and predicts with (>= 0; 0, the default: no bias states;
+        `jaxdp.control.observer`). Over the closed-loop fleet in MuJoCo, q = 0.01 with
+        q_b = 0.03 left p95 0.54 % of the quintic's residual, against 0.34 % for the fixed
+        gain (experiments/observer_study.py).
       observer_gain: alpha in (0, 1] of the fixed-gain observer (1: the delayed sample itself,
         predicted forward; smaller filters the sensor noise, which a plan from a noisy state
         otherwise carries into the residual). The default 0.01 measured best of 0.005, 0.01
@@ -118,6 +125,7 @@ class ReplanConfig(NamedTuple):
     estimator: EstimatorConfig = EstimatorConfig()
     observer: str = "fixed"
     process_noise: float = 0.01
+    bias_noise: float = 0.0
     observer_gain: float = 0.01
     interpolation: str = "linear"
 
@@ -127,6 +135,7 @@ class ReplanConfig(NamedTuple):
         validation.number("min_horizon", self.min_horizon, above=0, unit="s")
         validation.choice("observer", self.observer, OBSERVERS)
         validation.number("process_noise", self.process_noise, above=0, unit="deg/s^2/sqrt(Hz)")
+        validation.number("bias_noise", self.bias_noise, at_least=0, unit="deg/s^2/sqrt(s)")
         validation.number("observer_gain", self.observer_gain, above=0, at_most=1)
         validation.choice("interpolation", self.interpolation, INTERPOLATIONS)
         return self._replace(planner=PlannerConfig(*self.planner).validate(),
@@ -228,6 +237,11 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
     tick_s = grid.substeps * dt
     R = observer.sensor_noise(sensor.sigma(dtype)[state.SWAY])
     Q = observer.process_noise(config.process_noise, tick_s, dtype)
+    # the Kalman filter's sway-acceleration bias states (observer module docstring)
+    n_bias = 2 if config.observer == "kalman" and config.bias_noise > 0 else 0
+    if n_bias:
+        G = observer.bias_input(tick_s, dtype)
+        Q = jax.scipy.linalg.block_diag(Q, observer.bias_noise(config.bias_noise, tick_s, dtype))
 
     def init(x0):
         h0 = tf / M
@@ -235,13 +249,17 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
         us = resample_inputs(plan_us, jnp.zeros((), dtype), tf / N, mids)
         current = Replan(us, jnp.zeros((), dtype), h0, jnp.zeros((), dtype),
                          jnp.zeros((), jnp.int32), jnp.array(True))
-        # the initial state is known: the covariance starts at zero
-        sway_filter = (x0, jnp.broadcast_to(x0, (grid.latency + 1, 12)),
-                       jnp.zeros((4, 4), dtype))
+        # the initial state is known: the sway's covariance starts at zero; the bias's (if
+        # carried) at one second of its random walk
+        P0 = jnp.zeros((4 + n_bias, 4 + n_bias), dtype)
+        if n_bias:
+            P0 = P0.at[4:, 4:].set(observer.bias_noise(config.bias_noise, 1.0, dtype))
+        sway_filter = (x0, jnp.broadcast_to(x0, (grid.latency + 1, 12)), P0,
+                       jnp.zeros(n_bias, dtype))
         return current, estimator.init(x0), sway_filter
 
     def tick(ctrl, sample, i):
-        current, est, (x_obs, past, P) = ctrl
+        current, est, (x_obs, past, P, bias) = ctrl
         t = grid.tick_time(i)
         if config.estimate:
             est = estimator.observe(est, sample, i)
@@ -257,6 +275,8 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
             news = i >= grid.latency
             gain, after = observer.kalman_correct(P, R)
             gain, P = jnp.where(news, gain, 0.0), jnp.where(news, after, P)
+            bias = bias + gain[4:] @ innovation
+            gain = gain[:4]
         else:
             gain = config.observer_gain * jnp.eye(4, dtype=dtype)
         correction = jnp.zeros(12, dtype).at[state.SWAY].set(gain @ innovation)
@@ -283,6 +303,9 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
                 return x[state.SWAY], x
 
             F, x_obs = jax.jacfwd(through, has_aux=True)(x_hat[state.SWAY])
+            if n_bias:  # the bias's tick: [[F, G], [0, I]]
+                x_obs = x_obs.at[state.SWAY].add(G @ bias)
+                F = jnp.block([[F, G], [jnp.zeros((2, 4), dtype), jnp.eye(2, dtype=dtype)]])
             P = observer.kalman_predict(P, F, Q)
         else:
             x_obs = predict_forward(x_hat, u, dt, params)
@@ -290,6 +313,8 @@ def replanning(plan_us: Float[ArrayLike, "N 4"], maneuver: Maneuver, plan_params
         info = {"mass": est.mass if config.estimate else jnp.asarray(plan_params.m, dtype),
                 "replanned": replan, "iterations": jnp.where(replan, current.iterations, 0),
                 "sway": x_hat[state.SWAY]}
-        return (current, est, (x_obs, past, P)), u, info
+        if n_bias:
+            info["bias"] = bias
+        return (current, est, (x_obs, past, P, bias)), u, info
 
     return Controller(init, tick)
