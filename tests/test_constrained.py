@@ -51,17 +51,21 @@ def test_active_limits_are_met_at_a_cost_no_lower_than_the_free_optimum(tight):
     m, free, c = tight
     assert np.abs(free.us[:, 0]).max() > 1.1 * A_MAX[0]  # the slew's limit binds
     assert bool(c.feasible) and bool(c.plan.finite)
-    assert np.all(np.abs(c.plan.us).max(0) <= A_MAX * (1 + 1e-3))
-    assert np.all(_rates(c.plan.xs).max(0) <= V_MAX * (1 + 1e-3))
-    # the limits bind: some step uses the slew's whole acceleration, with a multiplier on it
-    assert np.abs(c.plan.us[:, 0]).max() > A_MAX[0] * (1 - 1e-3)
+    # within the limits themselves: the planner holds them its tol (1e-3) inside
+    assert np.all(np.abs(c.plan.us).max(0) <= A_MAX)
+    assert np.all(_rates(c.plan.xs).max(0) <= V_MAX)
+    # the limits bind: some step uses the slew's acceleration up to that margin, with a
+    # multiplier on it
+    assert np.abs(c.plan.us[:, 0]).max() > A_MAX[0] * (1 - 1e-3) * (1 - 1e-6)
     assert float(jnp.max(c.multipliers)) > 0
     # a constrained optimum cannot cost less than the unconstrained one (same terminal error)
     assert float(c.plan.terminal_error[-1]) < 1e-5
     assert _effort(c.plan) >= _effort(free) * (1 - 1e-6)
-    # and it still damps the sway on the nonlinear model
+    # and it still damps the sway on the nonlinear model; the verdict, whose limits are
+    # exact, accepts it
     report = jaxdp.check_plan(c.plan.us, m, P)
     assert float(np.degrees(np.max(report.residual_sway))) < 1e-3
+    assert bool(report.feasible) and bool(report.ok)
 
 
 def test_the_constraint_vector_is_the_limits_as_fractions():
@@ -71,6 +75,16 @@ def test_the_constraint_vector_is_the_limits_as_fractions():
     np.testing.assert_allclose(g[:4], [3.0, -1.0, -2.0, -1.0])  # u / (0.5 a) - 1
     np.testing.assert_allclose(g[4:8], [-5.0, -1.0, 0.0, -1.0])  # -u / (0.5 a) - 1
     np.testing.assert_allclose(g[8], 0.0)  # th1's rate at half its limit, fraction 0.5
+    # the planner's margin holds them that share of themselves inside: g + margin
+    held = constraint_values(x, u, P, Constraints(fraction=0.5), margin=1e-3)
+    np.testing.assert_allclose(held[:16], g[:16] + 1e-3, atol=1e-14)
+
+
+def test_a_tol_that_leaves_nothing_of_the_limits_is_named():
+    with pytest.raises(jaxdp.SettingError) as e:
+        plan_constrained(jaxdp.maneuver("B"), P, CONFIG, Constraints(fraction=0.5),
+                         ALConfig(tol=0.5))
+    assert e.value.name == "tol" and "below Constraints.fraction" in str(e.value)
 
 
 def _th1_rate_at_most_0_3(x, u):
@@ -102,7 +116,7 @@ def test_vmap_over_tf_equals_a_loop_and_the_plan_differentiates_in_tf():
     batch = jax.vmap(lambda tf: plan_constrained(m._replace(tf=tf), P, small, al=al))(tfs)
     for i, tf in enumerate(tfs):
         one = plan_constrained(m._replace(tf=tf), P, small, al=al)
-        np.testing.assert_allclose(batch.plan.us[i], one.plan.us, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(batch.plan.us[i], one.plan.us, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(batch.max_violation[i], one.max_violation, rtol=1e-9,
                                    atol=1e-12)
 
@@ -224,39 +238,46 @@ _AT_THE_END = (0.785, 0.611, -1.623, 0.0)
 _HALF_SPAN = (np.asarray(P.joint_upper) - np.asarray(P.joint_lower)) / 2
 
 
-def _in_place():
+def _in_place(tf=3.5, sway=1.0):
     q = jnp.asarray(_AT_THE_END)
-    return jaxdp.Maneuver(q, q, jnp.asarray(3.5), jaxdp.maneuver("C").sway0)
+    return jaxdp.Maneuver(q, q, jnp.asarray(tf), sway * jaxdp.maneuver("C").sway0)
 
 
-def test_the_joint_ranges_hold_where_the_free_plan_leaves_them():
+@pytest.mark.parametrize("tf, sway", [
+    (3.5, 1.0),
+    # faster and half as much sway again: an acceleration limit binds too, and
+    # held at the end itself, the plan would touch it from the wrong side by the loop's
+    # residual (7e-10 of the half-span)
+    (2.5, 1.5),
+])
+def test_the_joint_ranges_hold_where_the_free_plan_leaves_them(tf, sway):
     from jaxdp.limits import joint_range_use
 
-    m, config = _in_place(), jaxdp.PlannerConfig(steps=60)
+    m, config = _in_place(tf, sway), jaxdp.PlannerConfig(steps=60)
     free = jaxdp.plan(m, P, config)
     assert np.asarray(free.xs)[:, 6].min() < -0.008  # the telescope 8 mm past its end
     assert float(joint_range_use(free.xs, free.us, free.h, P)[3]) > 5e-3
     c = plan_constrained(m, P, config)
     assert bool(c.feasible) and float(c.max_violation) <= 1e-3
-    # at every step within the range to the augmented Lagrangian's tolerance (a thousandth
-    # of the half-span), and between the steps too
+    # at every step within the range, and between the steps too (the joints' exact extremes),
+    # with nothing past it at all: its goal on the end, the plan holds it 1e-6 of the
+    # half-span (1.25 um) inside at every step after the first
     q = np.asarray(c.plan.xs)[:, 0:8:2]
     lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
-    assert np.all(q >= lo - 1e-3 * _HALF_SPAN) and np.all(q <= hi + 1e-3 * _HALF_SPAN)
-    assert np.all(np.asarray(joint_range_use(c.plan.xs, c.plan.us, c.plan.h, P)) <= 1e-3)
+    assert np.all(q >= lo) and np.all(q <= hi)
+    assert np.all(np.asarray(joint_range_use(c.plan.xs, c.plan.us, c.plan.h, P)) <= 0)
+    assert np.all(q[1:, 3] >= 0.9e-6 * _HALF_SPAN[3])
+    # and reaches the goal all the same, to within that hair
+    assert abs(q[-1, 3] - _AT_THE_END[3]) <= 1e-6 * _HALF_SPAN[3] * (1 + 1e-3)
     # the free plan's joints are infeasible by these constraints
     g = jax.vmap(lambda x, u: constraint_values(x, u, P, Constraints()))(free.xs[:-1], free.us)
     assert float(g.max()) > 1e-3
-    # and the sway is damped all the same, within the actuator limits and the goal and sway
-    # bounds; the verdict's joint-range rule is exact, and the goal sits on the telescope's end,
-    # so what the augmented Lagrangian's tolerance lets past it (at most a thousandth of the
-    # half-span) is flagged there: ok exactly when nothing passed
+    # the sway is damped all the same, and the verdict, whose joint ranges and actuator
+    # limits are exact, accepts the plan: within every range, limit, goal and sway bound
     report = jaxdp.check_plan(c.plan.us, m, P)
-    assert float(np.max(report.constraints)) <= 0
+    assert float(np.max(report.joint_range)) <= 0 and float(np.max(report.constraints)) <= 0
     assert float(np.degrees(np.max(report.residual_sway))) < 0.01
-    past = float(np.max(report.joint_range))
-    assert past <= 1e-3
-    assert bool(report.ok) == (past <= 0)
+    assert bool(report.ok)
 
 
 def test_the_joint_range_constraints_against_an_independent_count():
@@ -284,6 +305,25 @@ def test_the_joint_range_constraints_against_an_independent_count():
     fd = np.stack([(rows(x.at[i].add(eps)) - rows(x.at[i].add(-eps))) / (2 * eps)
                    for i in range(12)], axis=-1)
     np.testing.assert_allclose(jac, fd, atol=1e-8)
+    # over a step of h (the planner's rows): the ranges at the joints' extremes along the
+    # step's parabolas (sampled here), tightened by the margin, the ends still held
+    h, margin = 0.1, 0.01
+    x = x.at[1:8:2].set(jnp.array([0.01, 0.01, -0.01, 0.01]))
+    u = jnp.array([-0.4, 0.02, 0.4, 0.02])  # th1, th3 turn back within the step
+    t = np.linspace(0.0, h, 20001)[:, None]
+    path = q[0] + np.asarray(x[1:8:2]) * t + 0.5 * np.asarray(u) * t**2
+    upper, lower = np.maximum(c + 0.89 * r, ends.max(0)), np.minimum(c - 0.89 * r, ends.min(0))
+    expected = np.concatenate([(path.max(0) - upper) / r, (lower - path.min(0)) / r])
+    over = lambda x, u: constraint_values(x, u, P, Constraints(fraction=0.9), ends=ends, h=h,
+                                          margin=margin)[16:24]
+    np.testing.assert_allclose(over(x, u), expected, atol=1e-12)
+    assert np.any(path.max(0) > np.maximum(path[0], path[-1]) + 1e-6)  # an extreme inside
+    for i, v in enumerate((x, u)):  # the Jacobians in x and in u
+        jac = np.asarray(jax.jacfwd(over, argnums=i)(x, u))
+        shift = lambda d: over(*[w + d if j == i else w for j, w in enumerate((x, u))])
+        fd = np.stack([(shift(eps * e) - shift(-eps * e)) / (2 * eps)
+                       for e in jnp.eye(v.shape[0])], axis=-1)
+        np.testing.assert_allclose(jac, fd, atol=1e-8)
     # held inputs: the joints' exact extremes lie between the grid points as often as on them
     n, h = 40, 0.05
     us = rng.normal(0.0, 1.0, (n, 4))

@@ -72,7 +72,7 @@ def test_the_move_keeps_its_clearance_and_damps_the_sway(move):
     residual = float(np.degrees(np.max(report.residual_sway)))
     assert move.residual_sway_deg == pytest.approx(residual, rel=1e-6, abs=1e-9)
     assert residual < 0.01 and bool(report.ok)
-    # within the limits themselves (planned at 1 - tol of them), from rest to rest
+    # within the limits themselves (the planner holds them its tol inside), from rest to rest
     assert np.all(np.abs(plan.us) <= np.asarray(P.acceleration_limit))
     assert np.all(np.abs(np.asarray(plan.xs)[:, 1:8:2]) <= np.asarray(P.velocity_limit))
     # the timed path alone, the plan's nominal, swings the payload by degrees at tf
@@ -100,6 +100,25 @@ def test_the_move_hangs_the_payload_at_the_pick_and_the_drop(move):
     for q in PP.hanging_poses(np.asarray(DROP), P):
         if PP.pose_clearance(q, SITE, P) >= PP.DEFAULT_MARGIN and np.all((q > lo) & (q < hi)):
             assert np.max(np.abs(q - move.q_pick) / v) >= gap - 1e-12
+
+
+def test_a_drop_on_a_range_end_comes_out_ok():
+    """A drop so far out that only the telescope fully out (d4 = 2.5 m, its range's upper end)
+    hangs the payload there, from a pick with the telescope fully in (its lower end): the plan
+    passes no range at all, reaching the drop to within 1e-6 of the half-span (the planner's
+    hair inside an end its goal sits on; held at the end itself, its last state came out a
+    few nm past it, the terminal penalty's error, and the move was not ok)."""
+    move = plan_cycle(SITE, PICK, (6.36, 6.36, 0.0), P, steps=N)
+    lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
+    assert move.q_drop[3] == hi[3] and move.q_pick[3] == lo[3]
+    assert move.ok and move.feasible and move.reasons == ()
+    assert np.all(move.joint_range <= 0)
+    d4 = np.asarray(move.constrained.plan.xs)[:, 6]
+    assert np.all((d4 >= lo[3]) & (d4 <= hi[3]))
+    assert 0 <= hi[3] - d4[-1] <= 1e-6 * (hi[3] - lo[3]) / 2 * (1 + 1e-3)
+    check = jaxdp.Check.with_step(1e-3, move.tf, N)
+    report = jaxdp.check_plan(move.constrained.plan.us, move.maneuver, P, check=check)
+    assert bool(report.ok) and float(np.max(report.joint_range)) <= 0
 
 
 def test_one_move_for_a_payload_range_keeps_every_payload_clear_and_still():

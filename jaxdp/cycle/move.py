@@ -340,11 +340,12 @@ def plan_cycle(
     """Plan one move of the work cycle from `pick` to `drop` (the module's text: the path, its
     timing, the plan of eq. 27 under the limits and the site's clearance, its judgement).
 
-    Every setting is checked before any JAX work. The acceleration and rate limits and the
-    joint ranges are planned at the fraction 1 - `al.tol` of themselves
-    (`Constraints.fraction`), and the path's tolerance at 1 - `al.tol` of ``path_tol``, so that
-    a plan that meets them within the augmented Lagrangian's tolerance meets them themselves,
-    as the check of `jaxdp plan` wants the limits.
+    Every setting is checked before any JAX work. The constrained planner holds the
+    acceleration and rate limits and the joint ranges `al.tol` inside themselves (never past
+    the pick and drop poses, which may lie on a range's end), and the path's tolerance is
+    planned at 1 - `al.tol` of ``path_tol``, so that a plan that meets them within the
+    augmented Lagrangian's tolerance meets them themselves, as the check of `jaxdp plan`
+    wants the limits.
 
     Args:
       site: the work site (`jaxdp.cycle.site.Site`, one site).
@@ -488,8 +489,7 @@ def _plan_route(site, pick, drop, params, s: _Settings, route, check, say, start
     m = Maneuver(jnp.asarray(q_pick, dtype), jnp.asarray(q_drop, dtype),
                  jnp.asarray(timed.tf, dtype), jnp.zeros(4, dtype))
     config = PlannerConfig(steps=steps)
-    constraints = Constraints(fraction=1.0 - al.tol, clearance=clearance,
-                              radii=path_config.radii)
+    constraints = Constraints(clearance=clearance, radii=path_config.radii)
     interior = (np.asarray(timed.via_index[1:-1], int), np.asarray(path.via_points[1:-1]))
     waypoints = (waypoints_at(*interior, steps, s.waypoint_tol)
                  if s.waypoint_tol is not None and len(interior[0]) else None)

@@ -9,9 +9,21 @@ The unconstrained planners minimise eq. 27 and check the actuator limits afterwa
 with g, for each step, the joint accelerations within +-`acceleration_limit`, the joint rates
 within +-`velocity_limit` (both of `CraneParams`, each as a fraction of the limit so that every
 constraint is dimensionless), the joints within their ranges `joint_lower` .. `joint_upper`
-(`jaxdp.model.validity.joint_range_values`: past either end as a fraction of the range's half-span),
-and any extra constraint the caller gives (`Constraints.stage`: the clearance of the grapple
-from a work site's obstacles, say).
+over the whole step (`jaxdp.model.validity.joint_range_values` at the joints' exact extremes
+under the held input, `jaxdp.limits.joint_extremes`: past either end as a fraction of the
+range's half-span), and any extra constraint the caller gives (`Constraints.stage`: the
+clearance of the grapple from a work site's obstacles, say).
+
+The limits and the ranges are held `ALConfig.tol` inside themselves (the accelerations and
+rates at (1 - tol) of their limits, each range tol of its half-span in from either end), so
+that a plan the loop counts as met (every g <= tol) is within them exactly, as the verdict
+judges them (`jaxdp.limits.limit_report`, `jaxdp.check_plan`). A range is never tightened so
+far as to leave out the maneuver's start or goal: where one lies within that margin of an
+end, that end is held at it, but at least tol^2 of the half-span inside the true end at
+every step after the first (which leaves the start itself). So a plan whose start or goal
+sits on an end may touch it without passing it by the loop's residual (about 1e-9 of the
+half-span once converged) or a rounding, and reaches such a goal to within tol^2 of the
+half-span (1.25 um of the telescope at the default tol).
 
 Method (AL-iLQR, as in ALTRO): an outer loop over Powell-Hestenes-Rockafellar augmented
 Lagrangians
@@ -35,10 +47,13 @@ distance to the nearest point of any of its segments (`path_distance`), whatever
 which the plan passes each part of it: a plan that keeps to a global path's certified
 geometry with its timing free (`jaxdp.plan_cycle(..., path_tol=)`).
 
-`max_violation` is the largest g over the final plan's steps (<= 0: every constraint met);
-`feasible` is ``max_violation <= tol``. The plan starts from the unconstrained planner's first
-guess (the quintic) or a given warm start; for a robust plan (`jaxdp.planning.models.ensemble`)
-the joints are shared by every copy, so the limits are those of the first copy's state.
+`max_violation` is the largest g, as held, over the final plan's steps (<= 0: every
+constraint met with the margin); `feasible` is ``max_violation <= tol``: the actuator limits
+and the joint ranges hold exactly (an end held at a start or goal, to within the loop's
+residual less tol^2), the other constraints within tol. The plan starts from the
+unconstrained planner's first guess (the quintic) or a given warm start; for a robust plan
+(`jaxdp.planning.models.ensemble`) the joints are shared by every copy, so the limits are
+those of the first copy's state.
 """
 
 from __future__ import annotations
@@ -52,6 +67,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
 from ..cycle.site import BodyRadii, Site, body_distances, validate_site
+from ..limits import joint_extremes
 from ..model import state
 from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
 from ..model.params import CraneParams
@@ -84,7 +100,7 @@ class Constraints(NamedTuple):
       acceleration: |u_j| <= fraction * acceleration_limit_j at every step.
       velocity: |qd_j| <= fraction * velocity_limit_j at every step's start state.
       fraction: the share of the limits the plan may use, in (0, 1] (headroom for what the
-        servos add, or for the strict check of a plan met within `ALConfig.tol`).
+        servos add; the planner's own margin, `ALConfig.tol`, comes on top of it).
       stage: extra constraints, a function (x (12,), u (4,)) -> g (m,), met where g <= 0 (a
         hashable function: define it once at module level); None for none.
       clearance: with a work site given to `plan_constrained`, the least distance [m] every
@@ -93,9 +109,10 @@ class Constraints(NamedTuple):
         step, >= 0 (None: the site is not a constraint).
       radii: the bodies' radii (`jaxdp.cycle.site.BodyRadii`).
       joint_range: every joint within its range (`CraneParams.joint_lower` ..
-        `joint_upper`) at every step's start state, the range shrunk to `fraction` of its
-        half-span about its centre but never so far as to leave out the maneuver's own start
-        and goal (`jaxdp.model.validity.joint_range_values`).
+        `joint_upper`) over every step (at its exact extremes between the grid points), the
+        range shrunk to `fraction` of its half-span about its centre, then by
+        `ALConfig.tol`, but never so far as to leave out the maneuver's own start and goal
+        (`jaxdp.model.validity.joint_range_values`; the module docstring).
     """
 
     acceleration: bool = True
@@ -124,7 +141,9 @@ class ALConfig(NamedTuple):
       inner: Gauss-Newton passes per update, >= 1.
       mu: the first penalty weight, > 0.
       growth: the penalty's factor per update, >= 1.
-      tol: the largest violation g (a fraction of a limit) still counted as met, >= 0.
+      tol: the largest violation g (a fraction of a limit) still counted as met, >= 0 and
+        below `Constraints.fraction`; the limits and the joint ranges are held this far
+        inside themselves, so that within it they are met exactly.
     """
 
     outer: int = 14
@@ -252,8 +271,11 @@ class ConstrainedPlan(NamedTuple):
       plan: the `Plan` (its `cost` the augmented Lagrangian's eq. 27 part after each outer
         update, `converged` that the last update changed the multipliers' objective by at
         most the planner's tol and every constraint is met).
-      max_violation: the largest g over every step of the final plan (<= 0 where all hold).
-      feasible: max_violation <= `ALConfig.tol`.
+      max_violation: the largest g over every step of the final plan, the limits and the
+        ranges as held (`ALConfig.tol` inside themselves; <= 0 where all hold).
+      feasible: max_violation <= `ALConfig.tol`: the actuator limits and the joint ranges
+        hold exactly as `jaxdp.check_plan` judges them (the module docstring says how near
+        an end a start or goal sits on), the other constraints within tol.
       multipliers: lambda, (N, m).
     """
 
@@ -266,30 +288,47 @@ class ConstrainedPlan(NamedTuple):
 def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: CraneParams,
                       constraints: Constraints, site: Site | None = None,
                       waypoint=None, corridor: Corridor | None = None,
-                      ends: Float[ArrayLike, "2 4"] | None = None) -> Float[Array, " m"]:
+                      ends: Float[ArrayLike, "n 4"] | None = None,
+                      h: Float[ArrayLike, ""] | None = None,
+                      margin: float = 0.0) -> Float[Array, " m"]:
     """g(x, u) of one step (met where <= 0), in this order: the selected limits as fractions
     (accelerations, rates; then the joint ranges, `jaxdp.model.validity.joint_range_values`, holding
-    the poses `ends` (2, 4), the maneuver's start and goal, however small the fraction), the
+    the poses `ends` (n, 4), the maneuver's start and goal, however small the fraction), the
     caller's `stage` constraints, with a `site` and `Constraints.clearance`, clearance - d for
     every (body, obstacle) pair [m], with a `corridor`, d(q, path) / tol - 1
     (`path_distance`), then, with a `waypoint` (this step's pose (4,), whether it is
     active, the tolerance), +-(q - pose) - tol [rad, m] where active (-1 elsewhere); x is the
     crane's state (12,) or a robust model's stack (S copies of 12, the same joints): the
     limits, the path and the waypoints read the first copy, the clearance every copy (each
-    sample's grapple and payload swing their own way)."""
+    sample's grapple and payload swing their own way).
+
+    With the step `h` [s] the joint ranges hold over the whole step, not at x only: at each
+    joint's least and largest value under the held u (`jaxdp.limits.joint_extremes`, the
+    verdict's own count: eq. 24's parabola to the next grid point). A `margin` > 0 holds the
+    limits and the ranges that far inside (a fraction of the limit, of the half-span: the
+    limits at (1 - margin) `fraction` of themselves, the ranges at `fraction` - margin of the
+    half-span about the centre), the ranges never so far as to leave out `ends`."""
     copies = x.reshape(-1, 12)
     x = copies[0]
     parts = []
     frac = constraints.fraction
     if constraints.acceleration:
         a = jnp.asarray(params.acceleration_limit, u.dtype)
-        parts += [u / (frac * a) - 1.0, -u / (frac * a) - 1.0]
+        parts += [u / (frac * a) - 1.0 + margin, -u / (frac * a) - 1.0 + margin]
     if constraints.velocity:
         v = jnp.asarray(params.velocity_limit, x.dtype)
         qd = x[state.JOINT_RATES]
-        parts += [qd / (frac * v) - 1.0, -qd / (frac * v) - 1.0]
+        parts += [qd / (frac * v) - 1.0 + margin, -qd / (frac * v) - 1.0 + margin]
     if constraints.joint_range:
-        parts.append(joint_range_values(x[state.JOINTS], params, frac, ends))
+        q_min = q_max = x[state.JOINTS]
+        if h is not None:  # over the step: the joints are eq. 24's double integrators of u
+            q, qd = x[state.JOINTS], x[state.JOINT_RATES]
+            end = x.at[state.JOINTS].set(q + qd * h + 0.5 * u * h**2)
+            end = end.at[state.JOINT_RATES].set(qd + u * h)
+            q_min, q_max = joint_extremes(jnp.stack([x, end]), u[None], h)
+        share = frac - margin
+        parts += [joint_range_values(q_max, params, share, ends)[:4],
+                  joint_range_values(q_min, params, share, ends)[4:]]
     if constraints.stage is not None:
         parts.append(jnp.atleast_1d(constraints.stage(x, u)))
     if site is not None and constraints.clearance is not None:
@@ -306,6 +345,14 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
     if not parts:
         return jnp.zeros((0,), u.dtype)
     return jnp.concatenate(parts)
+
+
+def _inside_ends(ends, params: CraneParams, hair: float):
+    """The poses `ends` (n, 4) moved, where they lie within `hair` of the half-span of a
+    joint range's end, to that distance inside it."""
+    lo, hi = (jnp.stack([jnp.asarray(v, ends.dtype) for v in b])[None]
+              for b in (params.joint_lower, params.joint_upper))
+    return jnp.clip(ends, lo + hair * (hi - lo) / 2, hi - hair * (hi - lo) / 2)
 
 
 def _al_terms(g, lam, mu):
@@ -331,15 +378,20 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
         use_waypoints = False
     else:
         use_waypoints = True
-    per_step = (waypoints.q, waypoints.active)
     us0 = ubar if guess is None else guess
     xs0 = model.simulate(us0)
-    # the maneuver's start and goal poses, which the joint ranges hold at any fraction
+    # The limits and ranges held al.tol inside themselves (the module docstring); the ranges
+    # still hold the maneuver's start and goal poses: the first step the start itself (x_0 is
+    # given), every later one at least tol^2 of the half-span inside the ends.
     ends = jnp.stack([xs0[0].reshape(-1, 12)[0], x_goal.reshape(-1, 12)[0]])[:, state.JOINTS]
+    ends_by_step = jnp.where((jnp.arange(N) == 0)[:, None, None], ends[None],
+                             _inside_ends(ends, params, al.tol**2)[None])
+    per_step = (waypoints.q, waypoints.active, ends_by_step)
 
-    def g_of(x, u, pose, active):
+    def g_of(x, u, pose, active, held):
         wp = (pose, active, waypoints.tol) if use_waypoints else None
-        return constraint_values(x, u, params, constraints, site, wp, corridor, ends)
+        return constraint_values(x, u, params, constraints, site, wp, corridor, held, h,
+                                 al.tol)
 
     g_all = lambda xs, us: jax.vmap(g_of)(xs[:-1], us, *per_step)
     eq27 = lambda xs, us: problem_cost(xs, us, ubar, x_goal, h, config, scale)
@@ -500,6 +552,11 @@ def plan_constrained(maneuver: Maneuver, params: CraneParams = CraneParams(),
     config = PlannerConfig(*config).validate()
     constraints = Constraints(*constraints).validate()
     al = ALConfig(*al).validate()
+    if not al.tol < constraints.fraction:
+        raise validation.SettingError(
+            "tol", f"tol must be below Constraints.fraction (the limits are held tol inside "
+            f"that share of themselves), got tol {al.tol:g} and fraction "
+            f"{constraints.fraction:g}")
     if _is_concrete(params):
         validate_params(params, scalar=True)
     if _is_concrete(maneuver):
