@@ -7,7 +7,9 @@ from its chunks to the batch never interrupted, damaged or foreign chunk files a
 computed again, the MuJoCo evaluation is simulate_on_site of each plan, the command's files
 and JSON agree with the library, an interrupted command resumes to the same table, other
 settings on its folder and bad flags exit 2 naming them; with path_tol (--path-tol) each case
-is plan_cycle's path-following move, and a bad tolerance is refused before any work."""
+is plan_cycle's path-following move, with waypoint_tol (--waypoint-tol) each case is planned
+from plan_cycle's waypoint-timed settings, each case's path_deviation is plan_cycle's (in the
+command's table and summary too), and a bad tolerance is refused before any work."""
 
 import csv
 import json
@@ -88,10 +90,11 @@ def test_each_case_is_plan_cycles_move_and_compiles_once(cases, planned):
         move = CM.plan_cycle(SITE, cases.pick[i], cases.drop[i], P, steps=N, check=check)
         assert batch.ok[i] == move.ok and batch.feasible[i] == move.feasible
         assert batch.collision_free[i] == move.collision_free
-        for name in ("min_clearance_m", "tf", "residual_sway_deg"):
+        for name in ("min_clearance_m", "tf", "residual_sway_deg", "path_deviation"):
             assert getattr(batch, name)[i] == pytest.approx(getattr(move, name), rel=1e-9,
                                                             abs=1e-12), name
         assert batch.reason[i] == ("" if move.ok else CB.failure_reason(move))
+        assert move.path_tol is None and batch.path_deviation[i] > 0  # measured without a tube
     # the same moves with each one's own check (1 ms steps for its tf) agree closely
     own = CM.plan_cycle(SITE, cases.pick[0], cases.drop[0], P, steps=N)
     assert batch.residual_sway_deg[0] == pytest.approx(own.residual_sway_deg, rel=1e-3,
@@ -103,6 +106,7 @@ def test_a_case_out_of_reach_is_recorded_and_the_others_planned(planned):
     batch, _ = planned
     assert batch.reason[1] == "out of reach" and "out of the crane's reach" in batch.detail[1]
     assert not batch.ok[1] and np.isnan(batch.tf[1]) and np.isnan(batch.plan_seconds[1])
+    assert np.isnan(batch.path_deviation[1])  # no plan: NaN, as its other figures
     assert np.all(np.isfinite(batch.tf[[0, 2]])) and np.all(batch.finite[[0, 2]])
     s = batch.summary
     assert s["n"] == 3 and s["planned"] == 2 and s["failure_reasons"]["out of reach"] == 1
@@ -113,6 +117,7 @@ def test_a_case_out_of_reach_is_recorded_and_the_others_planned(planned):
     assert s["all_min_clearance_m"]["worst"] == pytest.approx(batch.min_clearance_m[finite].min())
     assert s["all_residual_sway_deg"]["p50"] == pytest.approx(
         np.median(batch.residual_sway_deg[finite]))
+    assert s["all_path_deviation"]["worst"] == pytest.approx(batch.path_deviation[finite].max())
     if s["ok"]:
         assert s["ok_residual_sway_deg"]["worst"] == pytest.approx(
             batch.residual_sway_deg[batch.ok].max())
@@ -154,12 +159,17 @@ def test_the_command_writes_its_files_and_agrees_with_the_library(command_run, c
     for key in ("all_tf_s", "all_min_clearance_m", "all_residual_sway_deg"):
         for k in ("p50", "worst"):
             assert s[key][k] == pytest.approx(lib.summary[key][k], rel=1e-9), key
+    assert s["all_path_deviation"]["worst"] == pytest.approx(
+        lib.summary["all_path_deviation"]["worst"], rel=1e-9)
     with np.load(out / "cycles.npz") as z:
         np.testing.assert_allclose(z["tf"], lib.tf, rtol=1e-12)
+        np.testing.assert_allclose(z["path_deviation"], lib.path_deviation, rtol=1e-9)
         np.testing.assert_array_equal(z["pick"], lib.cases.pick)
         sim = {k: z[k] for k in z.files if k.startswith("sim_")}
     rows = list(csv.DictReader(open(out / "cycles.csv")))
     assert len(rows) == 2 and float(rows[1]["tf_s"]) == pytest.approx(lib.tf[1])
+    assert [float(r["path_deviation"]) for r in rows] == pytest.approx(list(lib.path_deviation),
+                                                                       rel=1e-9)
     assert tuple(rows[0]) == SC.COLUMNS + SC.SIM_COLUMNS
     assert s["sim_evaluated"] == int(sim["sim_evaluated"].sum()) == 2
     assert s["sim_collision_free"] == int(sim["sim_collision_free"].sum())
@@ -220,6 +230,9 @@ def test_the_command_resumes_an_interrupted_sweep_and_refuses_other_settings(
     (["--cycles", "2", "--site", "/nonexistent/site.json"], "--site"),
     (["--cycles", "2", "--path-tol", "0"], "--path-tol"),
     (["--n", "2", "--path-tol", "0.05"], "--path-tol"),
+    (["--cycles", "2", "--waypoint-tol", "0"], "--waypoint-tol"),
+    (["--cycles", "2", "--waypoint-tol", "nan"], "--waypoint-tol"),
+    (["--n", "2", "--waypoint-tol", "0.01"], "--waypoint-tol"),
 ])
 def test_bad_flags_exit_2_naming_the_flag(argv, flag, tmp_path, capsys):
     rc = cli.main(["sweep", *argv, "--out", str(tmp_path / "o"), "--quiet"])
@@ -235,7 +248,7 @@ def test_cycles_and_n_are_exclusive(capsys):
 
 #: The per-case results a resumed batch must reproduce exactly (all but the wall times).
 RESULTS = ("ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
-           "residual_sway_deg", "reason", "detail")
+           "residual_sway_deg", "path_deviation", "reason", "detail")
 
 
 def _stop_at(case):
@@ -365,9 +378,10 @@ def test_path_following_cases_are_plan_cycles_moves_with_path_tol(following):
         move = CM.plan_cycle(SITE, cases.pick[i], cases.drop[i], P, steps=N, check=check,
                              path_tol=PATH_TOL, path_config=jaxdp.cycle.PathConfig(seed=SEED))
         assert move.path_tol == PATH_TOL and move.path_deviation <= PATH_TOL
+        assert following.path_deviation[i] <= PATH_TOL
         for name in ("ok", "finite", "collision_free", "feasible"):
             assert getattr(following, name)[i] == getattr(move, name), name
-        for name in ("min_clearance_m", "tf", "residual_sway_deg"):
+        for name in ("min_clearance_m", "tf", "residual_sway_deg", "path_deviation"):
             assert getattr(following, name)[i] == pytest.approx(getattr(move, name), rel=1e-9,
                                                                 abs=1e-12), name
         assert following.reason[i] == CB.failure_reason(move)
@@ -385,12 +399,20 @@ def test_the_command_follows_the_paths_and_refuses_another_path_tol(following, c
     assert cli.main(FOLLOWING + ["--out", str(out), "--json", str(js)]) == 0
     s = json.loads(js.read_text())
     assert s["settings"]["path_tol_m"] == PATH_TOL and plain["settings"]["path_tol_m"] is None
+    assert s["settings"]["waypoint_tol_m"] is None
+    table = SC.format_cycles_table(s)
+    assert f"path-following within {PATH_TOL:g} [rad, m]" in table, table
+    assert "path deviation [rad, m]" in table and "via-points within" not in table
+    assert "via-points within 0.01 [rad, m]" in SC.format_cycles_table(
+        {**s, "settings": {**s["settings"], "waypoint_tol_m": 0.01}})
     assert s["ok"] == following.summary["ok"]
     with np.load(out / "cycles.npz") as z, np.load(done / "cycles.npz") as free:
         np.testing.assert_array_equal(z["ok"], following.ok)
-        for name in ("tf", "min_clearance_m", "residual_sway_deg"):
+        for name in ("tf", "min_clearance_m", "residual_sway_deg", "path_deviation"):
             np.testing.assert_allclose(z[name], getattr(following, name), rtol=1e-9,
                                        err_msg=name)
+        assert np.all(z["path_deviation"] <= PATH_TOL) and np.all(
+            free["path_deviation"] > 2 * PATH_TOL)
         np.testing.assert_array_equal(z["tf"], free["tf"])
         assert np.all(np.abs(z["min_clearance_m"] - free["min_clearance_m"]) > 1e-3)
     capsys.readouterr()
@@ -404,12 +426,84 @@ def test_the_command_follows_the_paths_and_refuses_another_path_tol(following, c
         assert "path_tol_m" in err.split("differ")[0], err
 
 
+@pytest.mark.parametrize("name", ["path_tol", "waypoint_tol"])
 @pytest.mark.parametrize("tol", [0.0, -0.01, float("nan")])
-def test_a_bad_path_tol_is_refused_before_any_work(tol, tmp_path):
+def test_a_bad_tolerance_is_refused_before_any_work(name, tol, tmp_path):
     folder = tmp_path / "chunks"
     with pytest.raises(validation.SettingError) as e:
-        CB.plan_cycles(CB.random_cycles(2, SEED, SITE), SITE, P, steps=N, path_tol=tol,
-                       folder=folder)
-    assert e.value.name == "path_tol"
-    assert e.value.message.startswith("path_tol must be a finite number > 0, got "), e.value
+        CB.plan_cycles(CB.random_cycles(2, SEED, SITE), SITE, P, steps=N, folder=folder,
+                       **{name: tol})
+    assert e.value.name == name
+    assert e.value.message.startswith(f"{name} must be a finite number > 0, got "), e.value
     assert not folder.exists()
+
+
+#: The waypoint-timed variant's tolerance (tests/test_cycle_move.py's).
+WAYPOINT_TOL = 0.01
+
+
+class _Planned(Exception):
+    """Raised by `_recorder` in place of a move's constrained plan."""
+
+
+def _recorder(seen):
+    """A stand-in for `_plan_route` that records the settings, route and check it is given,
+    then raises `_Planned`: the waypoint-timed plan compiles a program of its own (some 40 s
+    on 2 cores), and plan_cycle's waypoint-timed move is tested in tests/test_cycle_move.py."""
+
+    def record(site, pick, drop, params, s, route, check, say, start):
+        seen.append((s, route, check))
+        raise _Planned
+
+    return record
+
+
+def test_waypoint_tol_reaches_each_case_as_plan_cycles(monkeypatch):
+    """plan_cycles(waypoint_tol=, path_tol=) plans each case from the settings and route
+    plan_cycle plans the same move from (one rule: `move._settings`), the batch's check aside;
+    the tolerance is part of the run's identity."""
+    seen = []
+    monkeypatch.setattr(CB, "_plan_route", _recorder(seen))
+    monkeypatch.setattr(CM, "_plan_route", _recorder(seen))
+    cases = CB.random_cycles(1, SEED, SITE)
+    kw = dict(steps=N, waypoint_tol=WAYPOINT_TOL, path_tol=PATH_TOL)
+    with pytest.raises(_Planned):
+        CB.plan_cycles(cases, SITE, P, **kw)
+    check = seen[0][2]
+    with pytest.raises(_Planned):
+        CM.plan_cycle(SITE, cases.pick[0], cases.drop[0], P, check=check, **kw)
+    (batch, route, _), (move, own_route, own_check) = seen
+    assert batch.waypoint_tol == WAYPOINT_TOL and batch.path_tol == PATH_TOL
+    assert batch == move._replace(check=None) and own_check is check
+    for a, b in zip(route[:2], own_route[:2]):  # the poses
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(route[2].via_points, own_route[2].via_points)
+    np.testing.assert_array_equal(route[3].us, own_route[3].us)  # the timed path
+    plain = CM._settings(SITE, P, None, 5, 0.05, N, None, jaxdp.cycle.PathConfig(),
+                         jaxdp.ALConfig(), jaxdp.SafetyBounds(), None)
+    ids = {CB._fingerprint(plain._replace(**tols)) for tols in (
+        {}, {"waypoint_tol": WAYPOINT_TOL}, {"waypoint_tol": 0.02}, {"path_tol": WAYPOINT_TOL})}
+    assert len(ids) == 4
+
+
+def test_the_command_hands_waypoint_tol_to_every_move(tmp_path, monkeypatch, capsys):
+    """--waypoint-tol: recorded in the sweep's settings (waypoint_tol_m) and given to each
+    move's plan; the folder of a sweep with it refuses the same sweep without it or with
+    another, exit 2 naming waypoint_tol_m, before any work."""
+    seen = []
+    monkeypatch.setattr(CB, "_plan_route", _recorder(seen))
+    out = tmp_path / "waypoints"
+    argv = ["sweep", "--cycles", "1", "--seed", str(SEED), "--steps", str(N), "--no-progress",
+            "--quiet", "--out", str(out)]
+    with pytest.raises(_Planned):
+        cli.main(argv + ["--waypoint-tol", str(WAYPOINT_TOL)])
+    assert seen[0][0].waypoint_tol == WAYPOINT_TOL and seen[0][0].path_tol is None
+    meta = json.loads((out / SC.CHUNK_FOLDER / "meta.json").read_text())
+    assert meta["settings"]["waypoint_tol_m"] == WAYPOINT_TOL
+    assert "path_tol_m" not in meta["settings"]
+    capsys.readouterr()
+    for extra in ([], ["--waypoint-tol", "0.02"]):
+        assert cli.main(argv + extra) == 2
+        err = capsys.readouterr().err
+        assert "holds a sweep with other settings (" in err and "waypoint_tol_m" in err, err
+    assert len(seen) == 1

@@ -79,8 +79,8 @@ def add_parser(sub) -> None:
                        help="sweep N random work-cycle moves instead (jaxdp.cycle.random_cycles: "
                        "a pick on a log pile, a drop in the load space; jaxdp.cycle.plan_cycles), "
                        ">= 1, in chunks of --chunk-size cases (default 8), resumable; with --site, "
-                       "--clearance, --path-tol, --payload-range, --steps, --seed, --evaluate "
-                       "mujoco, --command and the output flags only")
+                       "--clearance, --waypoint-tol, --path-tol, --payload-range, --steps, --seed, "
+                       "--evaluate mujoco, --command and the output flags only")
     w.add_argument("--seed", type=int, default=0,
                    help="scenario seed (default 0); with --cycles also the paths' seed")
     w.add_argument("--method", default=defaults.method, choices=METHODS,
@@ -154,6 +154,11 @@ def add_parser(sub) -> None:
     c.add_argument("--clearance", type=float, default=0.05, metavar="M",
                    help="distance every body keeps from every obstacle at every step [m], >= 0 "
                    "(default 0.05)")
+    c.add_argument("--waypoint-tol", type=float, default=None, metavar="TOL",
+                   help="the waypoint-timed variant (as jaxdp cycle's): each move's plan passes "
+                   "its global path's via-points at its timed path's own times, each joint "
+                   "within TOL [rad, m], > 0 (default: the path is each plan's reference and "
+                   "first guess only)")
     c.add_argument("--path-tol", type=float, default=None, metavar="M",
                    help="the path-following variant (as jaxdp cycle's): at every step each "
                    "move's joints keep within M of its global path's polyline (Euclidean in "

@@ -29,7 +29,7 @@ MANEUVER_ONLY = ("--method", "--passes", "--solver", "--dtype", "--tf-range",
                  "--sensor-noise", "--latency", "--tolerance-deg")
 
 #: The sweep's flags that only work cycles (--cycles) use: refused with --n.
-CYCLE_ONLY = ("--site", "--clearance", "--path-tol")
+CYCLE_ONLY = ("--site", "--clearance", "--waypoint-tol", "--path-tol")
 
 #: Flags of both kinds whose default differs between them (noted when given).
 SIZED_BY_KIND = ("--chunk-size",)
@@ -42,8 +42,8 @@ CHUNK_FOLDER = "cycle_chunks"
 
 #: The columns of cycles.csv, one row per case.
 COLUMNS = ("case", "ok", "reason", "pick_x_m", "pick_y_m", "pick_z_m", "drop_x_m", "drop_y_m",
-           "drop_z_m", "tf_s", "min_clearance_m", "residual_sway_deg", "collision_free",
-           "feasible", "plan_seconds", "path_seconds", "seconds")
+           "drop_z_m", "tf_s", "min_clearance_m", "residual_sway_deg", "path_deviation",
+           "collision_free", "feasible", "plan_seconds", "path_seconds", "seconds")
 
 #: The columns --evaluate adds to cycles.csv: the plan executed in MuJoCo.
 SIM_COLUMNS = ("sim_evaluated", "sim_contact_steps", "sim_collision_free",
@@ -115,6 +115,7 @@ def run_cycles(args) -> int:
     steps = integer("steps", args.steps, 2)
     number("clearance", args.clearance, at_least=0, unit="m")
     _payload_range(args.payload_range)
+    waypoint_tol = _tolerance("waypoint_tol", args.waypoint_tol)  # named by its flag
     path_tol = _tolerance("path_tol", args.path_tol)
     evaluate, command = _evaluation(args)
     chunk = _chunk_size(args)
@@ -130,7 +131,10 @@ def run_cycles(args) -> int:
                 "payload_range_kg": (None if args.payload_range is None
                                      else [float(v) for v in args.payload_range]),
                 "evaluate": evaluate, "command": command, "chunk_size": chunk}
-    if path_tol is not None:  # recorded only when given: a sweep recorded without it resumes
+    # recorded only when given: a sweep recorded without them resumes
+    if waypoint_tol is not None:
+        settings["waypoint_tol_m"] = waypoint_tol
+    if path_tol is not None:
         settings["path_tol_m"] = path_tol
     meta = {"kind": "cycles", "settings": settings, "chunk": chunk, "n_chunks": -(-n // chunk),
             "jaxdp_version": __version__}
@@ -153,14 +157,15 @@ def run_cycles(args) -> int:
                 write_json_atomic(os.path.join(chunks, "meta.json"), meta)
             return plan_cycles(cases, site, payload_range=args.payload_range,
                                clearance=args.clearance, steps=steps, path_config=path_config,
-                               path_tol=path_tol, evaluate=evaluate,
+                               waypoint_tol=waypoint_tol, path_tol=path_tol, evaluate=evaluate,
                                command=command or "servo-aware", chunk_size=chunk, folder=chunks,
                                progress_bar=not args.no_progress)
 
     batch, code = run_resumable(sweep, out)
     if code is not None:
         return code
-    summary = cycles_summary(batch, {**settings, "path_tol_m": path_tol}, args)
+    summary = cycles_summary(batch, {**settings, "waypoint_tol_m": waypoint_tol,
+                                     "path_tol_m": path_tol}, args)
     summary["files"] = write_cycle_files(out, batch, summary)
     return emit(args, summary, format_cycles_table)
 
@@ -192,8 +197,9 @@ def _rows(batch):
     for i in range(batch.ok.size):
         yield [i, int(batch.ok[i]), batch.reason[i], *batch.cases.pick[i], *batch.cases.drop[i],
                batch.tf[i], batch.min_clearance_m[i], batch.residual_sway_deg[i],
-               int(batch.collision_free[i]), int(batch.feasible[i]), batch.plan_seconds[i],
-               batch.path_seconds[i], batch.seconds[i]] + ([] if sim is None else [
+               batch.path_deviation[i], int(batch.collision_free[i]), int(batch.feasible[i]),
+               batch.plan_seconds[i], batch.path_seconds[i],
+               batch.seconds[i]] + ([] if sim is None else [
             int(sim.evaluated[i]), int(sim.contact_steps[i]), int(sim.collision_free[i]),
             sim.min_clearance_m[i], sim.nearest[i], sim.residual_sway_deg[i],
             int(sim.diverged[i]), sim.seconds[i]])
@@ -208,7 +214,8 @@ def write_cycle_files(outdir: str, batch, summary: dict) -> dict:
     os.makedirs(outdir, exist_ok=True)
     arrays = {k: np.asarray(getattr(batch, k)) for k in (
         "ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
-        "residual_sway_deg", "plan_seconds", "path_seconds", "seconds", "reason", "detail")}
+        "residual_sway_deg", "path_deviation", "plan_seconds", "path_seconds", "seconds",
+        "reason", "detail")}
     if batch.simulation is not None:
         arrays.update({f"sim_{k}": np.asarray(v) for k, v in batch.simulation._asdict().items()})
     npz = io.write_npz_atomic(os.path.join(outdir, "cycles.npz"), pick=batch.cases.pick,
@@ -230,6 +237,8 @@ def format_cycles_table(s: dict) -> str:
     lines = [
         f"jaxdp sweep: {s['n']} work cycles (seed {st['seed']}) over the {st['site']} site, "
         f"N = {st['steps']}, clearance {st['clearance_m']:g} m"
+        + ("" if st.get("waypoint_tol_m") is None else f", via-points within "
+           f"{st['waypoint_tol_m']:g} [rad, m]")
         + ("" if st.get("path_tol_m") is None else f", path-following within "
            f"{st['path_tol_m']:g} [rad, m]") + f", on {s['device']}",
         f"ok: {s['ok']} of {s['n']} (collision-free, feasible, within the limits, residual "
@@ -241,7 +250,8 @@ def format_cycles_table(s: dict) -> str:
         lines.append(f"  {label}:")
         for key, name, spec in (("tf_s", "tf [s]", ".3g"),
                                 ("min_clearance_m", "min clearance [m]", ".3g"),
-                                ("residual_sway_deg", "residual sway [deg]", ".2g")):
+                                ("residual_sway_deg", "residual sway [deg]", ".2g"),
+                                ("path_deviation", "path deviation [rad, m]", ".3g")):
             v = s[prefix + key]
             lines.append(f"    {name:<24}" + "".join(f"{fmt(v[k], spec):>10}"
                                                        for k in ("p50", "p95", "worst")))

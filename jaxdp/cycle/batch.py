@@ -161,6 +161,12 @@ class CycleBatch(NamedTuple):
         ok, shape (n,) of str.
       summary: `summarize_cycles` of the batch (a dict).
       simulation: the plans executed in MuJoCo (`CycleSimulation`), None without ``evaluate``.
+      path_deviation: the largest distance of the plan's joints from the case's global path's
+        polyline over the plan's N + 1 steps (`CycleMove.path_deviation`: Euclidean in joint
+        space [rad, m]), measured for every planned case whichever variant planned it (with
+        ``path_tol`` or ``waypoint_tol`` or neither), NaN where a case has no plan, shape (n,);
+        None only in a batch built without it (`summarize_cycles` then leaves out its
+        statistics).
     """
 
     cases: CycleCases
@@ -178,6 +184,7 @@ class CycleBatch(NamedTuple):
     detail: np.ndarray
     summary: dict
     simulation: CycleSimulation | None = None
+    path_deviation: np.ndarray | None = None
 
 
 def random_cycles(n: int, seed: int, site: Site, params: CraneParams = CraneParams(),
@@ -277,6 +284,7 @@ def plan_cycles(
     path_config: PathConfig = PathConfig(),
     al: ALConfig = ALConfig(),
     bounds: SafetyBounds = SafetyBounds(),
+    waypoint_tol: float | None = None,
     path_tol: float | None = None,
     evaluate: str | None = None,
     command: str = "servo-aware",
@@ -298,9 +306,14 @@ def plan_cycles(
       cases: the pick and drop points (`CycleCases`, (n, 3) each).
       site, params, payload_range, payload_samples: as `plan_cycle`'s.
       clearance, steps, tf, path_config, al, bounds: as `plan_cycle`'s.
+      waypoint_tol: the waypoint-timed variant, as `plan_cycle`'s: every case's plan passes
+        its own global path's interior via-points at its timed path's steps, each joint within
+        this [rad, m], > 0 (part of the run's identity with `folder`); None (default): the path
+        is each plan's reference and first guess only.
       path_tol: the path-following variant, as `plan_cycle`'s: every case's joints keep
         within this of its own global path's polyline at every step [rad, m], > 0 (part of
-        the run's identity with `folder`); None (default): free to leave the path.
+        the run's identity with `folder`); None (default): free to leave the path. With
+        ``waypoint_tol`` as well, both hold.
       evaluate: "mujoco": execute each finite plan on the site in C MuJoCo
         (`jaxdp.simulator.simulate_on_site` on `params`, the path's body radii, a 6 s hold
         after tf; `CycleBatch.simulation`); None (default): not.
@@ -322,8 +335,9 @@ def plan_cycles(
     Returns:
       `CycleBatch`: per-case arrays and the summary (with `folder`, its ``chunks`` entry says
       how many chunks of each stage were read back). Case i equals ``plan_cycle(site,
-      cases.pick[i], cases.drop[i], ..., path_tol=path_tol, check=Check.with_step(1e-3,
-      max(tf), steps))``, tf over the cases with a route, whatever the chunking.
+      cases.pick[i], cases.drop[i], ..., waypoint_tol=waypoint_tol, path_tol=path_tol,
+      check=Check.with_step(1e-3, max(tf), steps))``, tf over the cases with a route, whatever
+      the chunking (its `path_deviation` too).
 
     Examples:
       >>> from jaxdp.cycle import default_site, plan_cycles, random_cycles
@@ -334,7 +348,7 @@ def plan_cycles(
     """
     cases = _cases(cases)
     s = _settings(site, params, payload_range, payload_samples, clearance, steps, tf,
-                  path_config, al, bounds, None, path_tol=path_tol)
+                  path_config, al, bounds, None, waypoint_tol, path_tol)
     n = len(cases.pick)
     if evaluate is not None:
         from ..simulator.feedforward import COMMANDS
@@ -393,13 +407,15 @@ def plan_cycles(
     return batch._replace(summary=summary)
 
 
-#: The version of what a chunk of `plan_cycles` holds (part of the run's identity).
-_RECORD = "cycles-1"
+#: The version of what a chunk of `plan_cycles` holds (part of the run's identity): cycles-2
+#: adds each plan's path_deviation, so chunks of cycles-1 are another run's and planned again.
+_RECORD = "cycles-2"
 
 #: The per-case arrays of the plans' stage, with their value where a case has no plan.
 _PLANNED = {"ok": False, "finite": False, "collision_free": False, "feasible": False,
             "min_clearance_m": math.nan, "tf": math.nan, "residual_sway_deg": math.nan,
-            "plan_seconds": math.nan, "seconds": math.nan, "reason": "", "detail": ""}
+            "path_deviation": math.nan, "plan_seconds": math.nan, "seconds": math.nan,
+            "reason": "", "detail": ""}
 
 #: The per-case arrays of the execution in MuJoCo, with their value where a case is not run.
 _SIMULATED = {"sim_evaluated": False, "sim_contact_steps": -1, "sim_collision_free": False,
@@ -500,7 +516,7 @@ def _plans(cases, routes, index, site, params, s, check, simulate, tell) -> dict
                                params, s, route, check, _quiet, t0)
             row.update({k: getattr(move, k) for k in (
                 "ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
-                "residual_sway_deg", "plan_seconds")})
+                "residual_sway_deg", "path_deviation", "plan_seconds")})
             row.update(seconds=row["seconds"] + time.perf_counter() - t0,
                        reason=failure_reason(move), detail="; ".join(move.reasons))
             if simulate and move.finite:
@@ -545,9 +561,10 @@ def _stats(values, worst) -> dict:
 def summarize_cycles(batch: CycleBatch) -> dict:
     """Counts, failures by reason (`FAILURE_REASONS`) and the first 20 failed cases, and
     p50/p95/worst of tf [s] (worst: the longest), min_clearance_m [m] (worst: the least; p95:
-    its 5th percentile, which 95 % of the cases keep) and residual_sway_deg (the largest), over
-    the ok cases (``ok_*``) and over every finite case (``all_*``: a failed plan's figures are
-    not hidden); seconds per case. With a `CycleSimulation`, the execution in MuJoCo over the
+    its 5th percentile, which 95 % of the cases keep), residual_sway_deg (the largest) and
+    path_deviation [rad, m] (the largest; left out where the batch has none), over the ok cases
+    (``ok_*``) and over every finite case (``all_*``: a failed plan's figures are not hidden);
+    seconds per case. With a `CycleSimulation`, the execution in MuJoCo over the
     cases run (``sim_*``): how many, how many collision-free, with a contact, diverged, ok and
     collision-free in MuJoCo too, the most contact steps of a case, p50/p95/worst of the least
     clearance and of the residual sway (as above), and seconds per case."""
@@ -568,6 +585,9 @@ def summarize_cycles(batch: CycleBatch) -> dict:
         out[prefix + "tf_s"] = _stats(batch.tf[keep], np.max)
         out[prefix + "min_clearance_m"] = _stats(batch.min_clearance_m[keep], np.min)
         out[prefix + "residual_sway_deg"] = _stats(batch.residual_sway_deg[keep], np.max)
+        if batch.path_deviation is not None:
+            out[prefix + "path_deviation"] = _stats(
+                np.asarray(batch.path_deviation)[keep], np.max)
     plan = batch.plan_seconds[planned]
     out["seconds_per_case"] = float(np.mean(batch.seconds)) if ok.size else None
     out["plan_seconds_first"] = float(plan[0]) if plan.size else None
