@@ -58,7 +58,7 @@ from .metrics import HOLD_TIME, Check, Metrics, Trajectory, resimulate
 from .model import state
 from .model.maneuvers import Maneuver
 from .model.params import CraneParams
-from .model.validity import joint_range_values
+from .model.validity import joint_extremes, joint_range_values
 
 __all__ = [
     "SafetyBounds",
@@ -370,31 +370,6 @@ def smooth_constraints(
         sway,
         (term - 1.0)[None],
     ])  # fmt: skip
-
-
-def joint_extremes(
-    xs: Float[ArrayLike, "T 12"], us: Float[ArrayLike, "T-1 4"], h: Float[ArrayLike, ""]
-) -> tuple[Float[Array, " 4"], Float[Array, " 4"]]:
-    """The least and the largest value of each joint over [0, tf] under held inputs, exactly.
-
-    Within step k the joints are q_k + qd_k t + u_k t^2 / 2, t in [0, h] (eq. 24's double
-    integrator), so besides the grid points an extreme can only lie at t* = -qd_k / u_k where
-    that is inside the step.
-
-    Args:
-      xs: rollout (`Plan.xs`), shape (N + 1, 12); us: held accelerations, shape (N, 4);
-      h: the step tf / N [s].
-
-    Returns:
-      (q_min, q_max), each shape (4,).
-    """
-    xs, us = jnp.asarray(xs), jnp.asarray(us)
-    q, qd = state.joints(xs), state.joint_rates(xs)
-    safe = jnp.where(us == 0, 1.0, us)
-    t = jnp.where(us == 0, 0.0, jnp.clip(-qd[:-1] / safe, 0.0, h))
-    inner = q[:-1] + qd[:-1] * t + 0.5 * us * t**2
-    every = jnp.concatenate([q, inner])
-    return every.min(axis=0), every.max(axis=0)
 
 
 def joint_range_use(

@@ -199,8 +199,8 @@ def test_sensitivity_lnt_equals_the_dense_first_order_solution():
 
 @pytest.mark.parametrize("method", ["lnt", "iterated"])
 def test_coincident_samples_give_the_single_model_plan(method):
-    config = jaxdp.PlannerConfig(steps=N, method=method)
-    one = jaxdp.plan(B, P, config)
+    config = robust.robust_config(jaxdp.PlannerConfig(steps=N, method=method))
+    one = jaxdp.plan(B, P, config)  # with the robust plan's passes
     same = jaxdp.parameter_range(P, count=3, m=(P.m, P.m))
     r = jaxdp.plan_robust(B, same, config)
     np.testing.assert_allclose(r.us, one.us, rtol=0, atol=1e-9 * float(jnp.abs(one.us).max()))
@@ -306,3 +306,23 @@ def test_plan_batch_plans_robustly_and_judges_each_case_with_its_own_payload():
                                    rtol=1e-5)
     np.testing.assert_array_equal(out.us[1], out.us[2])  # the payload is not the plan's
     assert not np.allclose(out.residual_sway[1], out.residual_sway[2])
+
+
+def test_a_robust_plan_defaults_to_more_passes_and_keeps_converged_results():
+    """With `passes` None the iterated method runs up to `ROBUST_PASSES` for a robust plan
+    (the plain plan's 8 otherwise), the same plan as when they are given; a plan that
+    converges within 8 passes is the same with either cap."""
+    from jaxdp.planning.robust import ROBUST_PASSES, robust_config
+
+    assert robust_config(jaxdp.PlannerConfig()).passes == ROBUST_PASSES == 32
+    assert robust_config(jaxdp.PlannerConfig(passes=5)).passes == 5
+    assert robust_config(jaxdp.PlannerConfig(method="lcsi")).passes == 4
+    samples = jaxdp.parameter_range(m=(250.0, 1500.0), count=3)
+    m = jaxdp.maneuver("B")
+    default = jaxdp.plan_robust(m, samples, jaxdp.PlannerConfig(steps=40))
+    assert default.cost.shape == (ROBUST_PASSES,)
+    given = jaxdp.plan_robust(m, samples, jaxdp.PlannerConfig(steps=40, passes=32))
+    np.testing.assert_array_equal(default.us, given.us)
+    assert bool(default.converged) and int(default.iterations) <= 8
+    eight = jaxdp.plan_robust(m, samples, jaxdp.PlannerConfig(steps=40, passes=8))
+    np.testing.assert_allclose(default.us, eight.us, rtol=0, atol=1e-13)

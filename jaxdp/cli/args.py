@@ -115,7 +115,8 @@ def add_planner_arguments(p, *, substeps: bool = True, effort: bool = True,
                        help="effort term weighted by h (integral, default) or as printed in "
                        "eq. 27 (sum)")
     p.add_argument("--passes", type=int, default=None,
-                   help="LCSI passes (default 4) or iterated's maximum iterations (default 8), "
+                   help="LCSI passes (default 4) or iterated's maximum iterations (default 8; 32 "
+                   "for a robust plan, --payload-range), "
                    ">= 1")
     p.add_argument("--solver", default=None, choices=SOLVERS, help=SOLVER_HELP)
     if substeps:
@@ -433,7 +434,12 @@ def planner_config(args, **fields):
     from ..planning.planner import PlannerConfig
 
     options = {k: getattr(args, k) for k in PlannerConfig._fields if hasattr(args, k)}
-    return PlannerConfig(**{**options, **fields}).validate()
+    config = PlannerConfig(**{**options, **fields})
+    if getattr(args, "payload_range", None) is not None:  # a robust plan's defaults
+        from ..planning.robust import robust_config
+
+        return robust_config(config)
+    return config.validate()
 
 
 def _vector(text: str, flag: str, units: str) -> list[float]:

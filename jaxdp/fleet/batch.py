@@ -40,7 +40,13 @@ from ..limits import ACTUATORS, RESIDUAL_SWAY, SWAY, TERMINAL, SafetyBounds, lim
 from ..metrics import Check, judge
 from ..model.params import CraneParams
 from ..planning.planner import Plan, PlannerConfig, plan
-from ..planning.robust import FORMS, ParameterSamples, robust_plan_on, validate_samples
+from ..planning.robust import (
+    FORMS,
+    ParameterSamples,
+    robust_config,
+    robust_plan_on,
+    validate_samples,
+)
 from . import compaction
 from .scenarios import Scenarios, validate_scenarios
 
@@ -388,7 +394,8 @@ def plan_batch(
     Returns:
       `BatchResult` (NumPy arrays).
     """
-    config = PlannerConfig(*config).validate()
+    config = (PlannerConfig(*config).validate() if samples is None
+              else robust_config(config))  # a robust plan's defaults
     validate_scenarios(scenarios, params)
     validation.choice("form", form, FORMS)
     bounds = SafetyBounds(*bounds).validate()

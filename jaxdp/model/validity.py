@@ -22,11 +22,12 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..validation import SettingError
+from . import state
 from .maneuvers import Maneuver, maneuver_violations
 from .params import CraneParams
 
 __all__ = ["POSITIVE", "NONNEGATIVE", "PER_JOINT", "violations", "physically_valid",
-           "validate_params", "joint_range_values"]
+           "validate_params", "joint_range_values", "joint_extremes"]
 
 #: CraneParams fields that must be finite and > 0 (masses [kg], lengths [m], g [m/s^2]).
 POSITIVE = ("m", "m0", "l0", "l1", "l2", "a2", "a3", "g")
@@ -134,3 +135,28 @@ def joint_range_values(
         lower = jnp.minimum(lower, ends.min(axis=0))
     upper, lower, r = (v.reshape((1,) * (q.ndim - 1) + (4,)) for v in (upper, lower, r))
     return jnp.concatenate([(q - upper) / r, (lower - q) / r], axis=-1)
+
+
+def joint_extremes(
+    xs: Float[ArrayLike, "T 12"], us: Float[ArrayLike, "T-1 4"], h: Float[ArrayLike, ""]
+) -> tuple[Float[Array, " 4"], Float[Array, " 4"]]:
+    """The least and the largest value of each joint over [0, tf] under held inputs, exactly.
+
+    Within step k the joints are q_k + qd_k t + u_k t^2 / 2, t in [0, h] (eq. 24's double
+    integrator), so besides the grid points an extreme can only lie at t* = -qd_k / u_k where
+    that is inside the step.
+
+    Args:
+      xs: rollout (`Plan.xs`), shape (N + 1, 12); us: held accelerations, shape (N, 4);
+      h: the step tf / N [s].
+
+    Returns:
+      (q_min, q_max), each shape (4,).
+    """
+    xs, us = jnp.asarray(xs), jnp.asarray(us)
+    q, qd = state.joints(xs), state.joint_rates(xs)
+    safe = jnp.where(us == 0, 1.0, us)
+    t = jnp.where(us == 0, 0.0, jnp.clip(-qd[:-1] / safe, 0.0, h))
+    inner = q[:-1] + qd[:-1] * t + 0.5 * us * t**2
+    every = jnp.concatenate([q, inner])
+    return every.min(axis=0), every.max(axis=0)

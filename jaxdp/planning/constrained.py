@@ -10,7 +10,7 @@ with g, for each step, the joint accelerations within +-`acceleration_limit`, th
 within +-`velocity_limit` (both of `CraneParams`, each as a fraction of the limit so that every
 constraint is dimensionless), the joints within their ranges `joint_lower` .. `joint_upper`
 over the whole step (`jaxdp.model.validity.joint_range_values` at the joints' exact extremes
-under the held input, `jaxdp.limits.joint_extremes`: past either end as a fraction of the
+under the held input, `jaxdp.model.validity.joint_extremes`: past either end as a fraction of the
 range's half-span), and any extra constraint the caller gives (`Constraints.stage`: the
 clearance of the grapple from a work site's obstacles, say).
 
@@ -67,11 +67,15 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import validation
 from ..cycle.site import BodyRadii, Site, body_distances, validate_site
-from ..limits import joint_extremes
 from ..model import state
 from ..model.maneuvers import Maneuver, goal_state, validate_maneuver
 from ..model.params import CraneParams
-from ..model.validity import joint_range_values, physically_valid, validate_params
+from ..model.validity import (
+    joint_extremes,
+    joint_range_values,
+    physically_valid,
+    validate_params,
+)
 from . import models
 from .lq.riccati import LQProblem, rollout_lq, solve_lq
 from .planner import (
@@ -303,7 +307,7 @@ def constraint_values(x: Float[Array, " nX"], u: Float[Array, " 4"], params: Cra
     sample's grapple and payload swing their own way).
 
     With the step `h` [s] the joint ranges hold over the whole step, not at x only: at each
-    joint's least and largest value under the held u (`jaxdp.limits.joint_extremes`, the
+    joint's least and largest value under the held u (`jaxdp.model.validity.joint_extremes`, the
     verdict's own count: eq. 24's parabola to the next grid point). A `margin` > 0 holds the
     limits and the ranges that far inside (a fraction of the limit, of the half-span: the
     limits at (1 - margin) `fraction` of themselves, the ranges at `fraction` - margin of the

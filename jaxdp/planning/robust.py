@@ -48,13 +48,20 @@ from ..model.validity import physically_valid, validate_params
 from . import models
 from .planner import Plan, PlannerConfig, _is_concrete, _nominal_inputs, _optimize
 
-__all__ = ["FORMS", "PLACEMENTS", "ParameterSamples", "RobustPlan", "parameter_range",
-           "plan_robust"]
+__all__ = ["FORMS", "PLACEMENTS", "ROBUST_PASSES", "ParameterSamples", "RobustPlan",
+           "parameter_range", "plan_robust", "robust_config"]
 
 #: Forms of `plan_robust`.
 FORMS = ("samples", "sensitivity")
 #: Sample placements of `parameter_range`.
 PLACEMENTS = ("gauss", "lobatto", "uniform")
+
+#: The iterated method's passes for a robust plan when `PlannerConfig.passes` is None (a
+#: plain plan's default is 8): over the closed-loop fleet's 60 random scenarios (tf 3-6 s, up
+#: to 20 deg of initial sway, 5 Lobatto samples of 250-1500 kg) 8 passes met the convergence
+#: test in 19, 16 in 46 and 32 in 58 (experiments/robust_fleet.py). A plan that converges
+#: sooner stops there with the same result; a batch under vmap runs all of them.
+ROBUST_PASSES = 32
 
 _SCALAR_FIELDS = tuple(f for f, v in CraneParams._field_defaults.items()
                        if isinstance(v, float))
@@ -256,6 +263,15 @@ def _plan_robust_full_precision(m, samples, config, form):
 _plan_robust_jit = jax.jit(_plan_robust_full_precision, static_argnames=("config", "form"))
 
 
+def robust_config(config: PlannerConfig) -> PlannerConfig:
+    """`config` validated with a robust plan's defaults: `ROBUST_PASSES` passes of the
+    iterated method where `passes` is None."""
+    config = PlannerConfig(*config)
+    if config.passes is None and config.method == "iterated":
+        config = config._replace(passes=ROBUST_PASSES)
+    return config.validate()
+
+
 def validate_samples(samples: ParameterSamples) -> ParameterSamples:
     """Raise `SettingError` naming the problem if concrete `samples` are malformed."""
     if not isinstance(samples, ParameterSamples):
@@ -293,7 +309,8 @@ def plan_robust(maneuver: Maneuver, samples: ParameterSamples,
     Args:
       maneuver: start, goal, tf and initial sway.
       samples: weighted parameter samples (`parameter_range`).
-      config: static planner settings (`PlannerConfig`): every method and solver.
+      config: static planner settings (`PlannerConfig`): every method and solver; the
+        iterated method's `passes` default here to `ROBUST_PASSES` (32).
       form: "samples" (multi-model) or "sensitivity" (`FORMS`, the module docstring).
 
     Returns:
@@ -308,7 +325,7 @@ def plan_robust(maneuver: Maneuver, samples: ParameterSamples,
       >>> jaxdp.plan_robust(jaxdp.maneuver("B"), samples, config).xs.shape
       (3, 31, 12)
     """
-    config = PlannerConfig(*config).validate()
+    config = robust_config(config)
     validation.choice("form", form, FORMS)
     if _is_concrete(samples):
         validate_samples(samples)

@@ -94,7 +94,7 @@ from ..metrics import Check, judge
 from ..model.maneuvers import Maneuver
 from ..model.params import CraneParams
 from ..planning.planner import Plan, PlannerConfig, _is_concrete, plan
-from ..planning.robust import FORMS, ParameterSamples, RobustPlan, validate_samples
+from ..planning.robust import FORMS, ParameterSamples, RobustPlan, robust_config, validate_samples
 from ..planning.robust import _plan_robust_jit as plan_robust_traced
 
 __all__ = [
@@ -668,7 +668,8 @@ def search_tf(
       `SearchResult` (see the module docstring for the stages and status codes); with
       samples, its report holds the worst sample's values.
     """
-    config = PlannerConfig(*config).validate()
+    config = (robust_config(config) if isinstance(params, ParameterSamples)
+              else PlannerConfig(*config).validate())
     _validate_robust(params, form)
     check = search_check(config, float(settings.tf_range[1]), check_dt)
     return _search(maneuver, params, config, settings, check, form)
@@ -721,7 +722,8 @@ def search_tf_batch(
     Returns:
       `SearchResult` of NumPy arrays with a leading axis B.
     """
-    config = PlannerConfig(*config).validate()
+    config = (robust_config(config) if isinstance(params, ParameterSamples)
+              else PlannerConfig(*config).validate())
     settings = TFSearchSettings(*settings).validate()
     _validate_robust(params, form)
     crane = _crane(params)
