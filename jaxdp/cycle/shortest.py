@@ -12,12 +12,21 @@ between the longest tf found not ok and the shortest found ok until they are wit
 `rel_tol` of each other. Every plan is a whole `plan_cycle`: the same seed gives the same
 path, and one judgement is compiled for the longest tf tried (the check's substeps).
 
-The bisection assumes that a move that is ok stays ok when it is given longer, which the
-limits make likely (a longer move needs less of them) but the site's clearance and the
-augmented Lagrangian's convergence do not guarantee; the history of every tf tried and its
-verdict is returned with the result. The gradient-based minimum-tf search of
-`jaxdp.search.search_tf` differentiates the unconstrained plan in tf; the constrained plan
-under the site is searched here by its verdict alone.
+The search assumes the verdict monotone in tf: a move that is ok stays ok when it is given
+longer, which the limits make likely (a longer move needs less of them) but the site's
+clearance and the augmented Lagrangian's convergence do not guarantee. Whether it holds or
+not, the result is read off the verdicts judged: the move returned is the one planned at the
+shortest tf judged ok (never a tf not judged), and the bracket's lower end is the longest tf
+judged not ok below it. With a monotone verdict the least ok tf lies between them; without,
+they are a local edge of the verdict only: an ok tf below a band of tfs not ok that the
+bisection landed in, or below the path's timing where that is not ok, is not searched for (a
+tf not ok above the result is never tried and changes nothing). A coarse scan of the bracket
+before bisecting would find such a band only where it is wider than the scan's spacing, and
+costs plans (each a whole `plan_cycle`: three points narrow the bracket fourfold, as two
+bisections do, a plan more of the six or so a search makes), so none is made; every tf tried
+and its verdict come with the result, to check the assumption against. The gradient-based
+minimum-tf search of `jaxdp.search.search_tf` differentiates the unconstrained plan in tf;
+the constrained plan under the site is searched here by its verdict alone.
 """
 
 from __future__ import annotations
@@ -45,11 +54,15 @@ class ShortestCycle(NamedTuple):
     """The result of `shortest_cycle`.
 
     Attributes:
-      move: the ok move at `tf_min` (`CycleMove`), or, where none was ok, the last move tried.
+      move: the move planned at `tf_min`, judged ok (`CycleMove`), or, where none was ok, the
+        last move tried.
       found: a move was ok.
-      tf_min: the shortest tf found ok [s] (NaN where none).
-      tf_below: the longest tf found not ok below tf_min [s] (the bang-bang bound where every
-        tf tried was ok).
+      tf_min: the shortest tf judged ok of every tf tried [s] (NaN where none). With a
+        monotone verdict the least ok tf lies in (tf_below, tf_min], and tf_min <= tf_below
+        (1 + `rel_tol`) unless `max_plans` ran out; without, tf_min is judged ok all the same
+        but a shorter ok tf may exist (the module's text).
+      tf_below: the longest tf judged not ok below tf_min [s] (the bang-bang bound where every
+        tf tried below it was ok; where none was ok, the longest tf tried).
       bang_bang: the lower bound, the straight move's bang-bang time at the limits [s].
       path_tf: the global path's own timing within the limits [s].
       tried_tf: every tf planned, in order [s]; tried_ok: its verdict; tried_reasons: why not
@@ -96,7 +109,9 @@ def shortest_cycle(
         path_config, al, bounds, ...), but not `tf` or `check`.
 
     Returns:
-      `ShortestCycle`.
+      `ShortestCycle`. It assumes the verdict monotone in tf (the module's text); where it is
+      not, `move` is still the ok move at the shortest tf judged ok (`tf_min`), with the
+      longest tf judged not ok below it (`tf_below`), but a shorter ok move may exist.
 
     Raises:
       SettingError: a setting out of its range, named; or as `plan_cycle` (a point out of
@@ -126,7 +141,7 @@ def shortest_cycle(
 
     def attempt(tf, check):
         move = plan_cycle(site, pick, drop, params, tf=tf, check=check, **move_options)
-        tried.append((move.tf, move))
+        tried.append((float(move.tf), move))
         verdict = "ok" if move.ok else f"not ok ({', '.join(move.reasons)})"
         say(f"tf {move.tf:.4g} s: {verdict}")
         return move
@@ -139,26 +154,29 @@ def shortest_cycle(
     straight = Maneuver(m.q0, m.qf, m.tf, jnp.zeros_like(m.q0))
     bang_bang = float(time_bounds(straight, params).bang_bang)
 
-    ok_tf, ok_move = (path_tf, first) if first.ok else (math.inf, None)
-    bad_tf = bang_bang
+    ok_tf, bad_tf = _bracket(tried, bang_bang)
     tf = path_tf
-    while ok_move is None and len(tried) < max_plans and tf * growth <= top * (1 + 1e-12):
-        bad_tf, tf = tf, tf * growth
-        move = attempt(tf, check)
-        if move.ok:
-            ok_tf, ok_move = tf, move
-    while ok_move is not None and len(tried) < max_plans and ok_tf > bad_tf * (1 + rel_tol):
-        tf = math.sqrt(ok_tf * bad_tf)
-        move = attempt(tf, check)
-        if move.ok:
-            ok_tf, ok_move = tf, move
-        else:
-            bad_tf = tf
-    found = ok_move is not None
+    while math.isinf(ok_tf) and len(tried) < max_plans and tf * growth <= top * (1 + 1e-12):
+        tf = tf * growth
+        attempt(tf, check)
+        ok_tf, bad_tf = _bracket(tried, bang_bang)
+    found = not math.isinf(ok_tf)
+    while found and len(tried) < max_plans and ok_tf > bad_tf * (1 + rel_tol):
+        attempt(math.sqrt(ok_tf * bad_tf), check)  # between them: no tf tried there yet
+        ok_tf, bad_tf = _bracket(tried, bang_bang)
     return ShortestCycle(
-        move=ok_move if found else tried[-1][1], found=found,
-        tf_min=ok_tf if found else math.nan, tf_below=bad_tf, bang_bang=bang_bang,
-        path_tf=path_tf, tried_tf=tuple(t for t, _ in tried),
+        move=next(mv for t, mv in tried if mv.ok and t == ok_tf) if found else tried[-1][1],
+        found=found, tf_min=ok_tf if found else math.nan, tf_below=bad_tf,
+        bang_bang=bang_bang, path_tf=path_tf, tried_tf=tuple(t for t, _ in tried),
         tried_ok=tuple(mv.ok for _, mv in tried),
         tried_reasons=tuple(mv.reasons for _, mv in tried),
         seconds=time.perf_counter() - start)
+
+
+def _bracket(tried: Sequence[tuple[float, CycleMove]], bang_bang: float) -> tuple[float, float]:
+    """The bracket read off the verdicts judged (`tried`: (tf, move) each): the shortest tf
+    judged ok (inf where none) and the longest tf judged not ok below it (the bang-bang bound
+    where none is), whether the verdict is monotone in tf or not."""
+    ok_tf = min((t for t, mv in tried if mv.ok), default=math.inf)
+    bad_tf = max((t for t, mv in tried if not mv.ok and t < ok_tf), default=bang_bang)
+    return ok_tf, bad_tf
