@@ -31,8 +31,9 @@ Lagrangians
     L = Gamma + sum_{k,i} (max(0, lambda_ki + mu g_ki)^2 - lambda_ki^2) / (2 mu),
 
 each minimised by `inner` Gauss-Newton passes of the DP of eqs. 19-22 with stage costs (the
-Riccati recursion of `jaxdp.planning.lq.riccati`: the active constraints' Gauss-Newton terms
-give Q_k, R_k, S_k, y_k, z_k) and a line search over closed-loop forward passes on the true L;
+Riccati recursion of `jaxdp.planning.lq.riccati`: the Gauss-Newton terms of the active
+constraints, and of those met within `ALConfig.tol` of their bound, give Q_k, R_k, S_k, y_k,
+z_k) and a line search over closed-loop forward passes on the true L;
 then lambda <- max(0, lambda + mu g) and mu <- `growth` mu. Every loop is a `lax.scan` of fixed
 length, so the planner vmaps over maneuvers and differentiates in tf like the others.
 
@@ -417,7 +418,11 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
         gx, gu = jax.vmap(jax.jacfwd(g_of, argnums=(0, 1)))(xs[:-1], us, *per_step)
         # (N, m, nX), (N, m, 4)
         force = jnp.maximum(0.0, lam + mu * g)  # the active constraints' multipliers
-        active = (lam + mu * g > 0).astype(g.dtype)
+        # The Gauss-Newton terms also of the rows met but within tol of their bound: left out,
+        # a step that pushes such a row past it is found only by the line search, which with
+        # mu grown large takes steps of 2^-10 or less (the robust B plan at 3.5 s stalled 4.6 %
+        # over its slew's acceleration limit); with them the step stays at the bound.
+        active = ((lam + mu * g > 0) | (g > -al.tol)).astype(g.dtype)
         Q = mu * jnp.einsum("km,kmi,kmj->kij", active, gx, gx)
         R = mu * jnp.einsum("km,kmi,kmj->kij", active, gx, gu)
         S = w * jnp.eye(4, dtype=g.dtype)[None] + mu * jnp.einsum("km,kmi,kmj->kij", active,
