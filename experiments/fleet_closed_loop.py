@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import NamedTuple
 
 import _common as C
 
@@ -46,6 +47,36 @@ N = 350
 METHODS = ("quintic", "shaper at equal tf (best)", "ZVD, extended tf", "nominal plan",
            "robust plan", "feedback", "replanning, plan's payload",
            "replanning with payload estimate")
+
+
+class Fleet(NamedTuple):
+    """The study's random scenarios: maneuvers, the payload [kg] and servo bandwidth [Hz] no
+    plan is told, and the sensor-noise keys, one each."""
+
+    maneuvers: object
+    mass: object
+    bandwidth: object
+    keys: object
+
+
+def draw_fleet(n: int, seed: int, params) -> Fleet:
+    """`n` scenarios of `seed`, drawn in the order every fleet study shares (so that the same
+    seed gives the same cases in each)."""
+    rng = np.random.default_rng(seed)
+    fleet = jaxdp.random_scenarios(n, seed=seed, params=params)
+    mass = rng.uniform(*RANGE, size=n)
+    bandwidth = rng.uniform(2.0, 8.0, size=n)
+    keys = jax.random.split(jax.random.key(seed), n)
+    return Fleet(fleet.maneuver, mass, bandwidth, keys)
+
+
+def servo_gain_arrays(model, maneuvers, bandwidth):
+    """(kp, kv), each (B, ...): every case's servo gains for its bandwidth, tuned at its
+    start."""
+    x0 = np.asarray(jax.vmap(C.initial_state)(maneuvers))
+    gains = [servo_gains(model, x0[b], ServoGains((float(w),) * 4))
+             for b, w in enumerate(bandwidth)]
+    return np.stack([g[0] for g in gains]), np.stack([g[1] for g in gains])
 
 
 def _plans(maneuvers, params):
@@ -111,11 +142,7 @@ def _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor
 def _all_methods(model, maneuvers, params, mass, bandwidth, keys, sensor):
     """Residual sway over the quintic's per method (dict of (B,) arrays, NaN where a shaper
     does not fit), and the diverged flags: every method one batch of all the cases."""
-    B = mass.shape[0]
-    x0 = np.asarray(jax.vmap(C.initial_state)(maneuvers))
-    gains = [servo_gains(model, x0[b], ServoGains((float(bandwidth[b]),) * 4)) for b in range(B)]
-    kp = np.stack([g[0] for g in gains])
-    kv = np.stack([g[1] for g in gains])
+    kp, kv = servo_gain_arrays(model, maneuvers, bandwidth)
     quintic, nominal, robust = _plans(maneuvers, params)
     C.log("plans made")
     estimating = ReplanConfig(estimator=EstimatorConfig(*RANGE))
@@ -176,18 +203,15 @@ def main():
     params = jaxdp.CraneParams().with_hinge("physical")
     model = servo_model(params)
     sensor = Sensor()
-    rng = np.random.default_rng(args.seed)
-    fleet = jaxdp.random_scenarios(args.n, seed=args.seed, params=params)
-    mass = rng.uniform(*RANGE, size=args.n)
-    bandwidth = rng.uniform(2.0, 8.0, size=args.n)
-    keys = jax.random.split(jax.random.key(args.seed), args.n)
+    fleet = draw_fleet(args.n, args.seed, params)
+    mass, bandwidth, keys = fleet.mass, fleet.bandwidth, fleet.keys
     # One maneuver, every method, against the payload (4 Hz servos), in the same batch as the
     # fleet (one compiled run a method in MJX).
     masses = np.array([250.0, 350.0, 495.0, 700.0, 900.0, 1200.0, 1500.0])
     B = masses.size
     b = jaxdp.maneuver("B")
     mans = jax.tree.map(lambda f, one: jnp.concatenate([f, jnp.stack([one] * B)]),
-                        fleet.maneuver, b)
+                        fleet.maneuvers, b)
     all_keys = jnp.concatenate([keys, jax.random.split(jax.random.key(1), B)])
     ratio, diverged = _all_methods(model, mans, params, np.concatenate([mass, masses]),
                                    np.concatenate([bandwidth, np.full(B, 4.0)]), all_keys,

@@ -26,7 +26,7 @@ import _common as C
 import fleet_closed_loop as F
 
 from jaxdp.control import EstimatorConfig, ReplanConfig, Sensor
-from jaxdp.simulator.servo import ServoGains, servo_gains, servo_model
+from jaxdp.simulator.servo import servo_model
 
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
 
@@ -67,16 +67,8 @@ def main():
     params = jaxdp.CraneParams().with_hinge("physical")
     model = servo_model(params)
     sensor = Sensor()
-    rng = np.random.default_rng(args.seed)  # the fleet study's draws, in its order
-    fleet = jaxdp.random_scenarios(args.n, seed=args.seed, params=params)
-    mass = rng.uniform(*F.RANGE, size=args.n)
-    bandwidth = rng.uniform(2.0, 8.0, size=args.n)
-    keys = jax.random.split(jax.random.key(args.seed), args.n)
-    maneuvers = fleet.maneuver
-    x0 = np.asarray(jax.vmap(C.initial_state)(maneuvers))
-    gains = [servo_gains(model, x0[b], ServoGains((float(bandwidth[b]),) * 4))
-             for b in range(args.n)]
-    kp, kv = np.stack([g[0] for g in gains]), np.stack([g[1] for g in gains])
+    maneuvers, mass, bandwidth, keys = F.draw_fleet(args.n, args.seed, params)
+    kp, kv = F.servo_gain_arrays(model, maneuvers, bandwidth)
     quintic, nominal, _ = F._plans(maneuvers, params)
     base, _ = F._run(model, "open-loop", quintic, maneuvers, params, mass, kp, kv, keys, sensor)
     rows, table = [], []

@@ -636,6 +636,14 @@ def search_check(config: PlannerConfig, tf_max: float, check_dt: float = 1e-3) -
     return Check.with_step(check_dt, tf_max, config.steps)
 
 
+def _search_config(config: PlannerConfig, params) -> PlannerConfig:
+    """`config` validated with a robust plan's defaults for `ParameterSamples`, a plain
+    plan's otherwise."""
+    if isinstance(params, ParameterSamples):
+        return robust_config(config)
+    return PlannerConfig(*config).validate()
+
+
 def _validate_robust(params, form):
     validation.choice("form", form, FORMS)
     if isinstance(params, ParameterSamples) and _is_concrete(params):
@@ -668,8 +676,7 @@ def search_tf(
       `SearchResult` (see the module docstring for the stages and status codes); with
       samples, its report holds the worst sample's values.
     """
-    config = (robust_config(config) if isinstance(params, ParameterSamples)
-              else PlannerConfig(*config).validate())
+    config = _search_config(config, params)
     _validate_robust(params, form)
     check = search_check(config, float(settings.tf_range[1]), check_dt)
     return _search(maneuver, params, config, settings, check, form)
@@ -722,8 +729,7 @@ def search_tf_batch(
     Returns:
       `SearchResult` of NumPy arrays with a leading axis B.
     """
-    config = (robust_config(config) if isinstance(params, ParameterSamples)
-              else PlannerConfig(*config).validate())
+    config = _search_config(config, params)
     settings = TFSearchSettings(*settings).validate()
     _validate_robust(params, form)
     crane = _crane(params)
