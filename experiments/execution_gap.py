@@ -2,7 +2,7 @@
 
 For maneuvers A, B, C, the iterated LNT plan (N = 350) executed on the MuJoCo servos
 (physical hinge, 4 Hz critically damped servos, 1 ms physics) through 60 Hz samples,
-linear interpolation and zero-order hold, with:
+linear or cubic interpolation and zero-order hold, with:
 
 * plain: the planned positions (the paper's pipeline), plan on eq. 10's damping form;
 * plain, plan on the physical hinge (hinge_coupling = 1, the simulator's damping);
@@ -57,8 +57,8 @@ def main():
         us_paper = np.asarray(jaxdp.plan(m, P, cfg).us)
         us_hinge = np.asarray(jaxdp.plan(m, P_hinge, cfg).us)
         quintic = resample(jaxdp.plan_quintic(m, P, 350)[0], m, 60.0, duration=TF + HOLD)
-        base = {mode: residual(m, quintic, mode) for mode in ("linear", "hold")}
-        for mode in ("linear", "hold"):
+        base = {mode: residual(m, quintic, mode) for mode in ("linear", "cubic", "hold")}
+        for mode in ("linear", "cubic", "hold"):
             approaches = {
                 "plain (plan on eq. 10)": lambda: resample(us_paper, m, 60.0, duration=TF + HOLD),
                 "plain (plan on the physical hinge)":

@@ -79,12 +79,16 @@ def servo_gain_arrays(model, maneuvers, bandwidth):
     return np.stack([g[0] for g in gains]), np.stack([g[1] for g in gains])
 
 
-def _plans(maneuvers, params):
-    """Nominal and robust plans (B, N, 4) and the quintic's inputs."""
+def _plans(maneuvers, params, robust=True):
+    """The quintic's inputs, nominal and robust plans (B, N, 4); robust None unless asked."""
     config = jaxdp.PlannerConfig(steps=N)
     nominal = jax.jit(jax.vmap(lambda m: jaxdp.plan(m, params, config).us))(maneuvers)
-    samples = jaxdp.parameter_range(params, count=5, placement="lobatto", m=RANGE)
-    robust = jax.jit(jax.vmap(lambda m: jaxdp.plan_robust(m, samples, config).us))(maneuvers)
+    if robust:
+        samples = jaxdp.parameter_range(params, count=5, placement="lobatto", m=RANGE)
+        robust = jax.jit(jax.vmap(lambda m: jaxdp.plan_robust(m, samples, config).us))(
+            maneuvers)
+    else:
+        robust = None
     quintic = jax.vmap(lambda m: jaxdp.plan_quintic(m, params, N)[0])(maneuvers)
     return quintic, nominal, robust
 
@@ -113,15 +117,18 @@ def _shaped(maneuvers, modes, kind, timing):
 SIM = {"sim": "mujoco"}  # the simulator, set by --sim
 
 
-def _run(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, replan=None):
+def _run(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, replan=None,
+         mode="linear"):
     """Every case's residual sway (the larger angle) and diverged flag."""
-    out = _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, replan)
+    out = _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor, replan,
+                   mode)
     return out.residual_sway.max(axis=1), out.diverged
 
 
 def _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor,
-             replan=None):
-    """The whole `ControlledExecution` of one method over the cases."""
+             replan=None, mode="linear"):
+    """The whole `ControlledExecution` of one method over the cases (`mode`: the servo
+    command between 60 Hz samples, `jaxdp.simulator.command`)."""
     spec = controller_spec(kind, sensor, replan=replan or ReplanConfig())
     B = mass.shape[0]
     cases = ControlCases(maneuvers, us, plan_params, mass, np.full(B, float(plan_params.b5)),
@@ -134,7 +141,7 @@ def _execute(model, kind, us, maneuvers, plan_params, mass, kp, kv, keys, sensor
                 C.log(f"  {kind}: {i}/{n} ticks")
     start = time.perf_counter()
     out = execute_controller(model, spec, cases, sensor, progress=progress, sim=SIM["sim"],
-                             chunk_size=SIM.get("chunk", 1024))
+                             chunk_size=SIM.get("chunk", 1024), mode=mode)
     C.log(f"  {kind}: {B} cases in {time.perf_counter() - start:.1f} s")
     return out
 

@@ -14,7 +14,8 @@ Writes results/observer_study.json and .md; about 6 minutes a setting for 60 sce
 
     python experiments/observer_study.py [--n 60] [--seed 0]
         [--settings kalman:0.03 fixed:0.01 fixed:0.01,min_horizon=0.15
-                    kalman:0.01,bias_noise=0.03 fixed:0.01,noise_deg=0,noise_rate_deg_s=0]
+                    kalman:0.01,bias_noise=0.03 fixed:0.01,noise_deg=0,noise_rate_deg_s=0
+                    fixed:0.01,mode=cubic]
 """
 
 from __future__ import annotations
@@ -31,11 +32,13 @@ from jaxdp.simulator.servo import servo_model
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
 
 
-def _setting(text: str) -> tuple[ReplanConfig, Sensor]:
+def _setting(text: str) -> tuple[ReplanConfig, Sensor, str]:
     """kalman:Q or fixed:ALPHA, optionally followed by ,field=value for other ReplanConfig
-    fields (min_horizon=0.15, bias_noise=0.03) or the sensor's (noise_deg=0)."""
+    fields (min_horizon=0.15, bias_noise=0.03), the sensor's (noise_deg=0) or the servo
+    command's mode between samples (mode=cubic)."""
     head, *extra = text.split(",")
     sensor = Sensor()
+    mode = "linear"
     kind, value = head.split(":")
     base = ReplanConfig(estimator=EstimatorConfig(*F.RANGE))
     if kind == "kalman":
@@ -46,11 +49,13 @@ def _setting(text: str) -> tuple[ReplanConfig, Sensor]:
         raise SystemExit(f"--settings: kalman:Q or fixed:ALPHA, not {text!r}")
     for item in extra:
         field, number = item.split("=")
-        if field in Sensor._fields:
+        if field == "mode":
+            mode = number
+        elif field in Sensor._fields:
             sensor = sensor._replace(**{field: type(getattr(sensor, field))(float(number))})
         else:
             base = base._replace(**{field: float(number)})
-    return base.validate(), sensor.validate()
+    return base.validate(), sensor.validate(), mode
 
 
 def main():
@@ -69,15 +74,18 @@ def main():
     sensor = Sensor()
     maneuvers, mass, bandwidth, keys = F.draw_fleet(args.n, args.seed, params)
     kp, kv = F.servo_gain_arrays(model, maneuvers, bandwidth)
-    quintic, nominal, _ = F._plans(maneuvers, params)
-    base, _ = F._run(model, "open-loop", quintic, maneuvers, params, mass, kp, kv, keys, sensor)
+    quintic, nominal, _ = F._plans(maneuvers, params, robust=False)
+    bases = {}  # the quintic's residual under each command mode, run once
     rows, table = [], []
-    for name, (config, sensed) in configs.items():
+    for name, (config, sensed, mode) in configs.items():
+        if mode not in bases:
+            bases[mode], _ = F._run(model, "open-loop", quintic, maneuvers, params, mass, kp, kv,
+                                    keys, sensor, mode=mode)
         C.log(name)
         start = time.perf_counter()
         out = F._execute(model, "mpc", nominal, maneuvers, params, mass, kp, kv, keys, sensed,
-                         config)
-        r = np.asarray(out.residual_sway.max(axis=1) / base)
+                         config, mode)
+        r = np.asarray(out.residual_sway.max(axis=1) / bases[mode])
         # the command's peak joint acceleration over each 60 Hz tick, as a share of the limit
         qd = out.command[..., 4:]
         accel = np.abs(np.diff(qd, axis=1)) * sensor.rate_hz

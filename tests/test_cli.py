@@ -304,18 +304,20 @@ def test_evaluate_bad_input_names_the_option(argv, match, capsys):
 
 def test_evaluate_with_a_controller_on_an_unknown_payload(tmp_path):
     # The 495 kg plan on a 1500 kg crane, replanned at 60 Hz on the sway sensed in MuJoCo,
-    # beside the quintic and ZVD shaping through the same command path.
+    # beside the quintic and ZVD shaping through the same command path (cubic between the
+    # 60 Hz samples).
     pytest.importorskip("mujoco")
     proc = subprocess.run(
         [sys.executable, "-m", "jaxdp", "evaluate", "--maneuver", "B", "--steps", "80",
          "--controller", "mpc", "--payload-actual", "1500", "--shaper", "zvd",
-         "--out", str(tmp_path), "--json", "-"],
+         "--interpolation", "cubic", "--out", str(tmp_path), "--json", "-"],
         capture_output=True, text=True, cwd=ROOT, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     r = s["residual_sway_deg"]
     assert s["payload_mass_kg"] == 1500.0 and s["controller"]["kind"] == "mpc"
+    assert s["interpolation"] == "cubic"
     assert s["controller"]["sensor_noise_deg"] == 0.1 and s["controller"]["latency_ticks"] == 1
     assert abs(s["controller"]["payload_estimate_kg"] - 1500.0) < 100.0
     assert max(r["dp"]) < 0.05 * max(r["quintic"]), r  # the open-loop plan leaves about 20 %

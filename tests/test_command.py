@@ -1,4 +1,5 @@
-"""Joint commands from a plan: exact trajectory, 60 Hz samples, hold and linear interpolation."""
+"""Joint commands from a plan: exact trajectory, 60 Hz samples, hold, linear and cubic
+interpolation."""
 
 import functools
 import math
@@ -14,6 +15,7 @@ from jaxdp.planning.nominal import quintic
 from jaxdp.simulator.command import (
     COMMAND_CSV_COLUMNS,
     CommandedTrajectory,
+    between_samples,
     command_at,
     joint_trajectory,
     read_command_csv,
@@ -179,6 +181,54 @@ def test_linear_is_continuous_and_exact_at_samples():
     assert not np.any(c.qd)
 
 
+def test_cubic_is_c1_exact_at_samples_and_reproduces_a_cubic():
+    us, m, s = _plan_and_samples()
+    c = command_at(s.t, s, "cubic")
+    np.testing.assert_allclose(c.q, s.q, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(c.qd[:-1], s.qd[:-1], rtol=0, atol=1e-13)
+    eps = 1e-9
+    inner = s.t[1:-1]
+    for field in ("q", "qd"):  # the rate too is continuous across the samples (C1)
+        left = getattr(command_at(inner - eps, s, "cubic"), field)
+        right = getattr(command_at(inner + eps, s, "cubic"), field)
+        assert np.abs(right - left).max() < 1e-6, field
+    t = jnp.linspace(0.001, 3.49, 333)
+    dq = jax.jit(jax.vmap(jax.jacfwd(lambda x: command_at(x, s, "cubic").q)))(t)
+    np.testing.assert_allclose(dq, command_at(t, s, "cubic").qd, atol=1e-10)
+    # the Hermite cubic through a cubic's values and slopes is that cubic
+    p = lambda x: 0.3 - 0.7 * x + 1.1 * x**2 - 0.4 * x**3
+    dp = lambda x: -0.7 + 2.2 * x - 1.2 * x**2
+    w = np.linspace(0.0, 1.0, 11)
+    q, qd = between_samples(p(0.5), dp(0.5), p(0.75), dp(0.75), w, 0.25, "cubic")
+    np.testing.assert_allclose(q, p(0.5 + 0.25 * w), atol=1e-14)
+    np.testing.assert_allclose(qd, dp(0.5 + 0.25 * w), atol=1e-13)
+
+
+@pytest.mark.parametrize("name", ["A", "C"])
+def test_cubic_60hz_command_of_quintic_plan_leaves_only_the_plans_own_drift(name):
+    # Against the exact quintic the cubic command's error is the plan's own drift (the last two
+    # terms of the linear test's bound) plus the Hermite error on the plan's piecewise
+    # quadratic, at most dt^2 / 8 times its acceleration's jumps (h max|q^(3)|); its rate is
+    # two orders closer than the linear command's segment slope.
+    m = jaxdp.maneuver(name)
+    n = 350
+    us, _ = _quintic_plan(name, n)
+    s = resample(us, m)
+    t = jnp.arange(0, 4001) * 1e-3
+    q_star, qd_star, _ = quintic(m.q0, m.qf, m.tf, t)
+    tf, dt, h = float(m.tf), 1 / 60, float(m.tf) / n
+    dq = np.abs(np.asarray(m.qf - m.q0))
+    a2, a3, a4 = 10 / math.sqrt(3) * dq / tf**2, 60 * dq / tf**3, 360 * dq / tf**4
+    bound = h**2 / 12 * a2 + h**3 * (tf * a4 + 1.5 * a3) / 12 + dt**2 / 8 * h * a3
+    cubic, linear = command_at(t, s, "cubic"), command_at(t, s, "linear")
+    err = np.abs(np.asarray(cubic.q - q_star)).max(axis=0)
+    assert np.all(err <= bound), (err, bound)
+    rate_err = np.abs(np.asarray(cubic.qd - qd_star)).max(axis=0)
+    rate_err_linear = np.abs(np.asarray(linear.qd - qd_star)).max(axis=0)
+    moving = dq > 0
+    assert np.all(rate_err[moving] < 0.01 * rate_err_linear[moving]), (rate_err, rate_err_linear)
+
+
 @pytest.mark.parametrize("name", ["A", "B", "C"])
 def test_linear_60hz_command_of_quintic_plan_is_close_to_exact_quintic(name):
     """Bound: dt^2/8 max|q''| (interpolation of the plan at the 60 Hz period dt)
@@ -285,7 +335,7 @@ def test_bad_input_raises_value_error_naming_the_parameter(tmp_path):
     with pytest.raises(ValueError, match="tf"):
         joint_trajectory(us, m._replace(tf=jnp.ones(2)), 0.0)
     with pytest.raises(ValueError, match="mode"):
-        command_at(0.0, s, "cubic")
+        command_at(0.0, s, "spline")
     with pytest.raises(ValueError, match="samples.q"):
         command_at(0.0, s._replace(q=s.q[:, :3]), "hold")
     with pytest.raises(ValueError, match="samples.qd"):

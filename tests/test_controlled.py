@@ -88,7 +88,8 @@ def test_an_unknown_controller_is_named():
     assert e.value.name == "controller"
 
 
-def test_mjx_runs_the_same_loop_as_c_mujoco(setup):
+@pytest.mark.parametrize("mode", ["linear", "cubic"])
+def test_mjx_runs_the_same_loop_as_c_mujoco(setup, mode):
     # The whole closed loop in MJX (one scan over the ticks, vmapped) against the C loop: the
     # plan at 495 and 1500 kg with 0.1 deg of noise, corrected online through the servo (the
     # inverse dynamics and gravity loads in MJX): the same commands, states and residual sway.
@@ -96,8 +97,8 @@ def test_mjx_runs_the_same_loop_as_c_mujoco(setup):
     spec = controller_spec("open-loop")
     cases = _cases([plan.us, plan.us], [495.0, 1500.0], kp, kv)
     hold = 0.5
-    ref = execute_controller(model, spec, cases, Sensor(), hold, record_every=1)
-    run = execute_controller(model, spec, cases, Sensor(), hold, sim="mjx")
+    ref = execute_controller(model, spec, cases, Sensor(), hold, record_every=1, mode=mode)
+    run = execute_controller(model, spec, cases, Sensor(), hold, sim="mjx", mode=mode)
     assert not run.diverged.any() and not ref.diverged.any()
     np.testing.assert_allclose(run.command, ref.command, atol=1e-10)
     steps = np.round(run.t / model.opt.timestep).astype(int)
@@ -135,3 +136,27 @@ def test_the_sensor_samples_at_the_tick_between_physics_steps():
     before, after = np.full((2, 12), 1.0), np.full((2, 12), 3.0)
     np.testing.assert_allclose(_at_tick(before, after, 0.0500, 0.0505, 1e-3), 2.0)  # mid-step
     np.testing.assert_allclose(_at_tick(before, after, 0.0505, 0.0505, 1e-3), 3.0)  # on a step
+
+
+def test_the_cubic_command_removes_the_linear_commands_ripple(setup):
+    # The linear command's rate steps at every 60 Hz sample, and the servo's velocity term turns
+    # each step into an acceleration spike: the joints' acceleration carries a 60 Hz ripple.
+    # The cubic command's rate is continuous: the ripple goes, the intended motion stays.
+    model, plan, _, kp, kv = setup
+    quiet = Sensor(noise_deg=0.0, noise_rate_deg_s=0.0)
+    spec = controller_spec("open-loop", quiet)
+    cases = _cases([plan.us], [495.0], kp, kv)
+    share = {}
+    for mode in ("linear", "cubic"):
+        run = execute_controller(model, spec, cases, quiet, 0.5, record_every=1, mode=mode)
+        assert not run.diverged.any()
+        moving = run.t < float(B.tf)
+        qd = run.x[0][moving][:, [1, 3, 5, 7]]
+        accel = np.diff(qd, axis=0) / model.opt.timestep
+        spectrum = np.abs(np.fft.rfft(accel - accel.mean(axis=0), axis=0)) ** 2
+        f = np.fft.rfftfreq(accel.shape[0], model.opt.timestep)
+        share[mode] = spectrum[f > 30].sum() / spectrum.sum()
+        np.testing.assert_allclose(run.command[0, -1, :4], np.asarray(goal_state(B))[[0, 2, 4, 6]],
+                                   atol=1e-6)
+    assert share["linear"] > 0.1, share  # the ripple is there (about 20 % of the power)
+    assert share["cubic"] < 0.01 * share["linear"], share

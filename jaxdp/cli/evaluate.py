@@ -122,8 +122,10 @@ def add_parser(sub) -> None:
     e.add_argument(
         "--interpolation",
         default="linear",
-        choices=("linear", "hold"),
-        help="between 60 Hz samples: linear (default) or hold (zero-order hold)",
+        choices=("linear", "cubic", "hold"),
+        help="between 60 Hz samples: linear (default), cubic (through both samples' "
+        "positions and rates, so the rate reference has no step at each sample) or hold "
+        "(zero-order hold)",
     )
     e.add_argument(
         "--hinge",
@@ -325,7 +327,8 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
                              np.array([float(sim_params.b6)]), kp[None], kv[None], key[None])
         spec = controller_spec(kind, sensor, replan=replan)
         results[label] = execute_controller(model, spec, cases, sensor, HOLD_TIME,
-                                            command=args.command, sim=args.sim)
+                                            command=args.command, sim=args.sim,
+                                            mode=args.interpolation)
     sim_seconds = time.perf_counter() - t0
     res = {k: np.degrees(r.residual_sway[0]) for k, r in results.items()}
     q = res["quintic"]
@@ -342,7 +345,7 @@ def _run_controlled(args, name, m, plan_params, sim_params, config, summary, arr
     summary.update(
         command="evaluate", residual_sway_deg={"quintic": q.tolist(), "dp": res["dp"].tolist()},
         ratio=ratio(res["dp"]), equations=equations, diverged=diverged, sim=args.sim,
-        command_kind=args.command, interpolation="linear", hinge=args.hinge,
+        command_kind=args.command, interpolation=args.interpolation, hinge=args.hinge,
         servo={"bandwidth_hz": list(gains.bandwidth_hz),
                "damping_ratio": list(gains.damping_ratio), "timestep_s": 1e-3, "rate_hz": 60.0},
         payload_mass_kg=float(sim_params.m), simulate_seconds=sim_seconds, controller=controller)

@@ -36,8 +36,13 @@ zero rate, whether or not the sample period divides tf (1/60 s divides
   segment's slope (q(t_{j+1}) - q(t_j)) / (t_{j+1} - t_j), right-continuous at
   the samples, so the command is continuous and its rate is exactly its
   derivative.
+* ``mode="cubic"``: the cubic (Hermite) through both samples' positions and
+  rates, so the command is C1: its rate is continuous, and a servo with
+  velocity feed-forward sees no step in the rate reference at every sample (the
+  linear command's rate jumps from segment to segment, which a servo turns into
+  an acceleration spike at each sample, a 60 Hz ripple the sway feels).
 
-Before the first sample both modes give the first sample at zero rate (it is
+Before the first sample every mode gives the first sample at zero rate (it is
 q0 at rest anyway); from the last sample on, its position with zero rate.
 
 Error of the linear command against a smooth reference: for the quintic plan
@@ -77,6 +82,7 @@ __all__ = [
     "CommandedTrajectory",
     "COMMAND_CSV_COLUMNS",
     "MODES",
+    "between_samples",
     "joint_trajectory",
     "resample",
     "command_at",
@@ -85,7 +91,7 @@ __all__ = [
 ]
 
 #: Interpolation modes of `command_at`.
-MODES = ("hold", "linear")
+MODES = ("hold", "linear", "cubic")
 #: Header of the commanded-trajectory CSV (each column's unit in its name).
 COMMAND_CSV_COLUMNS = ("time_s",) + units.joint_keys("position")
 
@@ -252,6 +258,22 @@ def _check_samples(samples: CommandedTrajectory, mode: str):
     return ts.astype(dtype), q.astype(dtype), qd.astype(dtype)
 
 
+def between_samples(q0, qd0, q1, qd1, w, dt, mode: str):
+    """The command a fraction w in [0, 1] of the way from sample (q0, qd0) to the next,
+    (q1, qd1), dt apart (the module docstring's modes): (q, qd). Plain arithmetic, so NumPy
+    and JAX arrays alike (broadcasting); the one rule `command_at` and the closed loop's
+    command path (`jaxdp.simulator.controlled`) share."""
+    if mode == "hold":
+        return q0 + 0.0 * w, qd0 + 0.0 * w
+    if mode == "linear":
+        return q0 + w * (q1 - q0), (q1 - q0) / dt + 0.0 * w
+    # Hermite basis on [0, 1] and its derivative
+    h10, h01, h11 = w**3 - 2 * w**2 + w, 3 * w**2 - 2 * w**3, w**3 - w**2
+    d10, d01, d11 = 3 * w**2 - 4 * w + 1, 6 * w - 6 * w**2, 3 * w**2 - 2 * w
+    q = q0 + dt * h10 * qd0 + h01 * (q1 - q0) + dt * h11 * qd1
+    return q, d10 * qd0 + d01 * (q1 - q0) / dt + d11 * qd1
+
+
 def command_at(t, samples: CommandedTrajectory, mode: str = "hold") -> CommandedTrajectory:
     """The commanded joint positions and rates at physics times t from the samples.
 
@@ -264,8 +286,9 @@ def command_at(t, samples: CommandedTrajectory, mode: str = "hold") -> Commanded
     Args:
       t: physics times [s], any shape S (e.g. every 1 ms).
       samples: `CommandedTrajectory` from `resample` (unbatched; vmap for a batch).
-      mode: "hold" (zero-order hold of the sample's position and planned rate)
-        or "linear" (interpolated positions, the segment's slope as rate).
+      mode: "hold" (zero-order hold of the sample's position and planned rate),
+        "linear" (interpolated positions, the segment's slope as rate) or "cubic" (the
+        Hermite cubic through both samples' positions and rates).
 
     Returns:
       `CommandedTrajectory` (t, q, qd) with q and qd of shape S + (4,).
@@ -296,9 +319,8 @@ def command_at(t, samples: CommandedTrajectory, mode: str = "hold") -> Commanded
         j = jnp.clip(found, 0, last - 1)
         dt = ts[j + 1] - ts[j]
         w = jnp.clip((t - ts[j]) / dt, 0.0, 1.0)[:, None]
-        q = qs[j] + w * (qs[j + 1] - qs[j])
-        slope = (qs[j + 1] - qs[j]) / dt[:, None]
-        qd = jnp.where(before | after, 0.0, slope)
+        q, qd = between_samples(qs[j], qds[j], qs[j + 1], qds[j + 1], w, dt[:, None], mode)
+        qd = jnp.where(before | after, 0.0, qd)
     out = shape + (4,)
     return CommandedTrajectory(t.reshape(shape), q.reshape(out), qd.reshape(out))
 

@@ -15,9 +15,10 @@ tick i (t_i = i / rate):
 2. the controller returns joint accelerations for the tick; integrated exactly (double
    integrators) from the command's own state they give the next 60 Hz command sample
    (q, qd)(t_{i+1}), which a machine controller would send (from tf on: its pose at rest);
-3. the servos track the command linearly interpolated from the current sample to the next
-   (`mode="linear"` of `jaxdp.simulator.command`), with gravity feed-forward at the sample
-   poses interpolated the same way: tau = kp (q_cmd - q) + kv (qd_cmd - qd) + tau_ff.
+3. the servos track the command interpolated from the current sample to the next (`mode`:
+   "linear" by default, or "cubic" through both samples' positions and rates, or "hold", as
+   `jaxdp.simulator.command` defines them), with gravity feed-forward at the sample poses
+   interpolated linearly: tau = kp (q_cmd - q) + kv (qd_cmd - qd) + tau_ff.
 
 With ``command="servo-aware"`` (the default) each sample is corrected online as
 `jaxdp.simulator.feedforward` corrects a whole plan offline: the joint forces the intended
@@ -54,6 +55,7 @@ from ..metrics import HOLD_TIME
 from ..model import state
 from ..model.maneuvers import Maneuver, initial_state
 from ..model.params import CraneParams
+from .command import MODES, between_samples
 from .execute import SIMULATORS, case_model
 from .feedforward import JointForces
 from .mjx_crane import MjxCrane
@@ -125,6 +127,7 @@ def execute_controller(
     sim: str = "mujoco",
     chunk_size: int = 1024,
     devices=None,
+    mode: str = "linear",
 ) -> ControlledExecution:
     """Run `spec`'s controller on every case in C MuJoCo or MJX (see the module docstring).
 
@@ -143,6 +146,10 @@ def execute_controller(
       chunk_size: MJX: cases a chunk (one compiled call each; the batch is cut into chunks,
         each spread over `devices`).
       devices: MJX: the devices (default all local devices, `jaxdp.batching.map_chunks`).
+      mode: how the servo command runs between two 60 Hz samples: "linear" (default),
+        "cubic" or "hold" (`jaxdp.simulator.command`). Over the closed-loop fleet in MuJoCo
+        "cubic" removes the linear command's acceleration spike at every sample
+        (experiments/observer_study.py measures both).
 
     Returns:
       `ControlledExecution`. MJX records the state at every tick's end (`record_every` is C
@@ -150,11 +157,12 @@ def execute_controller(
     """
     validation.choice("command", command, COMMANDS)
     validation.choice("sim", sim, SIMULATORS)
+    validation.choice("mode", mode, MODES)
     validation.integer("record_every", record_every, 1)
     sensor = Sensor(*sensor).validate()
     if sim == "mjx":
         return _execute_mjx(model, spec, cases, sensor, hold_time, command, bool(progress),
-                            chunk_size, devices)
+                            chunk_size, devices, mode)
     mujoco = import_mujoco()
     from mujoco import rollout
 
@@ -256,8 +264,9 @@ def execute_controller(
         t = (step_count + np.arange(steps)) * ts
         a = ((t - t0) / tick_s)[None, :, None]
         start, end = q_c + offset, q_next + offset_next
-        q_cmd = start[:, None] + a * (end - start)[:, None]
-        qd_cmd = np.broadcast_to(((end - start) / tick_s)[:, None], q_cmd.shape)
+        drift = (offset_next - offset) / tick_s  # the offset, linear over the tick
+        q_cmd, qd_cmd = between_samples(start[:, None], (qd_c + drift)[:, None], end[:, None],
+                                        (qd_next + drift)[:, None], a, tick_s, mode)
         ff = tau[:, None] + a * (tau_next - tau)[:, None]
         ctrls = servo_ctrl(q_cmd, qd_cmd, ff, kp[:, None], kv[:, None])
         out, _ = rollout.rollout(models, datas, full, ctrls)
@@ -323,7 +332,7 @@ def _tick_steps(ticks: int, tick_s: float, ts: float) -> np.ndarray:
 
 
 def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk_size,
-                 devices) -> ControlledExecution:
+                 devices, mode) -> ControlledExecution:
     """`execute_controller` in MJX: the same loop as the C one, every case's whole run (the
     controller's ticks, the command, the physics steps of each tick) one `lax.scan`, vmapped."""
     dtype = jnp.asarray(cases.plan_us).dtype
@@ -405,14 +414,16 @@ def _execute_mjx(model, spec, cases, sensor, hold_time, command, progress, chunk
                 demand_next, r_next = demand, r
             t0 = i * tick_s
             start, end = q_c + r, q_next + r_next
+            drift = (r_next - r) / tick_s  # the offset, linear over the tick
 
             def physics(c, k):
                 d, before, peak, bad = c
                 step = first + k
                 a = (step * ts - t0) / tick_s
-                q_cmd = start + a * (end - start)
+                q_cmd, qd_cmd = between_samples(start, qd_c + drift, end, qd_next + drift, a,
+                                                tick_s, mode)
                 ff = tau + a * (tau_next - tau)
-                u_servo = servo_ctrl(q_cmd, (end - start) / tick_s, ff, kp, kv)
+                u_servo = servo_ctrl(q_cmd, qd_cmd, ff, kp, kv)
                 d1 = crane.step(m, d, u_servo)
                 valid = step < last
                 before = jnp.where(valid, crane.to_x(d.qpos, d.qvel), before)

@@ -72,7 +72,8 @@ def evaluate_plans(
         whatever params.hinge_coupling says).
       sim: "mujoco" (C, CPU) or "mjx".
       command: "plain", "servo-aware" (default) or "ilc" (`feedforward.COMMANDS`).
-      mode: "linear" (default) or "hold" between the samples.
+      mode: "linear" (default), "cubic" or "hold" between the samples
+        (`jaxdp.simulator.command`).
       gains: servo gains; hold: simulated time after tf [s]; timestep: physics step [s].
       rate_hz: command sample rate; record_every: keep every n-th physics step.
       model: a `servo_model` to use (default built from params and timestep).

@@ -115,11 +115,13 @@ def case_model(model, payload_mass, b5, b6, kp, kv):
 def servo_controls(t, sample_t, q, qd, tau, kp, kv, mode: str):
     """Actuator controls at physics times t (T,) of one case from its samples (jnp, jit-able).
 
-    q, qd, tau: samples (J, 4) of the command and of the gravity feed-forward; kp, kv (4,).
+    q, qd, tau: samples (J, 4) of the command and of the gravity feed-forward (held in "hold"
+    mode, else linear between its samples); kp, kv (4,).
     """
     kp, kv = jnp.asarray(kp), jnp.asarray(kv)
     cmd = command_at(t, CommandedTrajectory(sample_t, q, qd), mode)
-    ff = command_at(t, CommandedTrajectory(sample_t, tau, jnp.zeros_like(tau)), mode).q
+    ff_mode = "hold" if mode == "hold" else "linear"
+    ff = command_at(t, CommandedTrajectory(sample_t, tau, jnp.zeros_like(tau)), ff_mode).q
     return servo_ctrl(cmd.q, cmd.qd, ff, kp[None, :], kv[None, :])
 
 
@@ -222,7 +224,7 @@ def execute(
       cases: `ExecutionCases`; sample_t: the common sample times (J,) [s].
       duration: simulated time [s] (the steps are duration / timestep, rounded up, and,
         in MJX, up to a multiple of record_every).
-      mode: "linear" or "hold"; sim: "mujoco" or "mjx".
+      mode: "linear", "cubic" or "hold"; sim: "mujoco" or "mjx".
       record_every: keep every n-th state.
       nthread: C MuJoCo threads (default all cores).
       devices: MJX: the devices to spread the cases over along the batch axis (default all

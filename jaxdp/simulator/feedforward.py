@@ -45,7 +45,7 @@ import numpy as np
 
 from ..model import state
 from ..model.maneuvers import Maneuver
-from .command import CommandedTrajectory, command_at, joint_trajectory, resample
+from .command import MODES, CommandedTrajectory, command_at, joint_trajectory, resample
 from .model import crane_addresses, import_mujoco, state_to_qpos_qvel
 from .prescribed import _PassiveDynamics, simulate_prescribed
 from .servo import ServoGains, gravity_load, servo_gains, simulate_servo
@@ -128,7 +128,9 @@ def servo_aware_samples(
       gains: the servo gains the command is computed for.
       rate_hz, duration: as `jaxdp.simulator.command.resample` (duration >= tf covers the hold).
       substeps: RK4 steps per plan step of the prescribed simulation.
-      mode: the interpolation the samples will be sent with. For "hold" each sample is the
+      mode: the interpolation the samples will be sent with ("linear", "cubic" or "hold";
+        `jaxdp.simulator.command`; a sample carries the corrected rate, which the cubic
+        follows between samples). For "hold" each sample is the
         corrected trajectory at the middle of its hold interval, t_j + 1 / (2 rate_hz): a
         zero-order hold delays the command by half a period on average, which matters when
         the grapple already swings at the start (maneuver C), not from rest.
@@ -176,10 +178,11 @@ def _interp_rows(at, t, y):
 
 
 def _hold_times(ts, mode: str, rate_hz: float):
-    """Where to read a trajectory for each sample: at t_j (linear) or mid-interval (hold)."""
-    if mode not in ("linear", "hold"):
-        raise ValueError(f"mode must be 'linear' or 'hold', got {mode!r}")
-    if mode == "linear":
+    """Where to read a trajectory for each sample: at t_j (linear, cubic) or mid-interval
+    (hold)."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode != "hold":
         return ts
     at = ts + 0.5 / rate_hz
     at[-1] = ts[-1]  # the last sample is held for ever: the final position
@@ -203,7 +206,7 @@ def ilc_samples(
     Args:
       model: the simulated machine (`servo_model`); each iteration is one `simulate_servo`.
       us, maneuver, x0, gains, rate_hz, duration: as `servo_aware_samples`.
-      mode: "linear" or "hold" interpolation of the samples.
+      mode: "linear", "cubic" or "hold" interpolation of the samples.
       iterations: learning iterations (>= 0).
       start: the first command (default the plain samples).
 

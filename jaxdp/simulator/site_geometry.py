@@ -395,7 +395,7 @@ def simulate_on_site(
       sim: "mujoco" (C) or "mjx".
       command: "plain", "servo-aware" (default) or "ilc" (`feedforward.COMMANDS`), computed on
         `controller_model` (ILC's trial runs too: it learns on a machine without the site).
-      mode: "linear" (default) or "hold" between the samples.
+      mode: "linear" (default), "cubic" or "hold" between the samples.
       gains: the servo gains; hold: simulated time after tf [s]; timestep: physics step [s];
         rate_hz: command sample rate.
       model: the `site_model` to run on (default built from site, params, radii, timestep).
