@@ -9,9 +9,13 @@ nonlinear model at 11 payloads (RK4 steps of at most 1 ms, the 6 s window), each
 over the 3.5 s quintic's with the same payload; the peak joint acceleration and rate as a
 fraction of the limits (above 1: not executable as planned).
 
-Writes results/robust_within_limits.json and .md; about 3 minutes on the 2-core CPU.
+The balanced row reweights the samples toward those the constrained plan serves worst
+(`jaxdp.search.balance.plan_balanced`, one round by default) and plans again.
+
+Writes results/robust_within_limits.json and .md; about 4 minutes on the 2-core CPU.
 
     python experiments/robust_within_limits.py [--steps 350] [--count 5] [--maneuvers ABC]
+        [--rounds 1] [--outer 20]
 """
 
 from __future__ import annotations
@@ -22,7 +26,8 @@ import time
 import _common as C
 from robust_vs_payload import PAYLOADS, RANGE, TF, _percent  # the same payloads and format
 
-from jaxdp.planning.constrained import plan_constrained
+from jaxdp.planning.constrained import ALConfig, plan_constrained
+from jaxdp.search.balance import plan_balanced
 
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
 
@@ -32,6 +37,10 @@ def main():
     ap.add_argument("--steps", type=int, default=350)
     ap.add_argument("--count", type=int, default=5)
     ap.add_argument("--maneuvers", default="ABC")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="reweightings of the balanced constrained plan (default 1)")
+    ap.add_argument("--outer", type=int, default=20,
+                    help="augmented-Lagrangian updates of the balanced plan (default 20)")
     args = ap.parse_args()
     N = args.steps
     params = jaxdp.CraneParams()
@@ -61,6 +70,12 @@ def main():
         seconds = time.perf_counter() - t1  # with compilation
         plans["robust, within the limits"] = (c.plan, c)
         C.log(name, f"plans in {t1 - t0:.1f} s + {seconds:.1f} s (constrained, compiling)")
+        al = ALConfig(outer=args.outer)
+        b, balanced = plan_balanced(
+            lambda s: plan_constrained(m, params, config, al=al, samples=s), m, samples,
+            rounds=args.rounds)
+        plans["robust, within the limits, balanced"] = (b.plan, b)
+        C.log(name, "balanced weights", np.round(np.asarray(balanced.weights), 3))
         for label, (p, con) in plans.items():
             us = np.asarray(p.us)
             xs = np.asarray(jaxdp.simulate(jaxdp.model.maneuvers.initial_state(m), p.us,
@@ -85,7 +100,9 @@ def main():
           f"worse of th5 and th6, on jaxdp's nonlinear model (RK4 steps <= 1 ms, 6 s window); "
           f"N = {N}; robust plans for m in 250-1500 kg ({args.count} Gauss-Lobatto samples); "
           f"within the limits: `plan_constrained` (augmented Lagrangian, joint accelerations "
-          f"and rates within the crane's limits). Measured on {C.machine()['cpu']}.\n\n"
+          f"and rates within the crane's limits); balanced: `plan_balanced` ({args.rounds} "
+          f"round(s) of reweighting the samples by what the plan leaves on each, "
+          f"{args.outer} multiplier updates). Measured on {C.machine()['cpu']}.\n\n"
           f"{head}\n" + "\n".join(lines))
     C.write_json("robust_within_limits.json", dict(steps=N, count=args.count,
                                                    payloads_kg=list(PAYLOADS), rows=rows,

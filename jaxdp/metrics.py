@@ -27,9 +27,11 @@ from .integrate import simulate, simulate_hold
 from .model import state
 from .model.maneuvers import Maneuver, initial_state
 from .model.params import CraneParams
+from .planning.nominal import quintic_inputs
+from .planning.robust import ParameterSamples
 
 __all__ = ["Metrics", "Trajectory", "Check", "resimulate", "measure", "judge", "sampled_peak",
-           "default_substeps", "validate_check_dt", "HOLD_TIME"]
+           "sample_residuals", "default_substeps", "validate_check_dt", "HOLD_TIME"]
 
 HOLD_TIME = 6.0  # s, the paper's residual-sway window
 
@@ -242,3 +244,23 @@ def sampled_peak(a: Float[ArrayLike, " T *rest"]) -> Float[Array, "*rest"]:
     refined = jnp.where(is_peak, mid - (left - right) ** 2 / (8.0 * safe), mid)
     return jnp.maximum(jnp.max(a, axis=0), jnp.max(refined, axis=0, initial=-jnp.inf))
 
+
+
+def sample_residuals(us: Float[ArrayLike, "N 4"], maneuver: Maneuver, samples: ParameterSamples,
+                     check: Check = Check()) -> Float[Array, " S"]:
+    """What held inputs `us` leave on each sample's crane over what the quintic leaves on it:
+    the larger residual sway angle (`resimulate` with `check`) of `us` over the quintic's, per
+    sample of a robust plan's `samples` (jitted; vmapped over the samples). The measure a
+    robust plan's sample weights are balanced by (`jaxdp.search.balance.plan_balanced`)."""
+    us = jnp.asarray(us)
+    quintic = quintic_inputs(maneuver.q0, maneuver.qf, maneuver.tf, us.shape[0]).astype(us.dtype)
+    return _sample_residuals(us, quintic, maneuver, samples, check)
+
+
+@functools.partial(jax.jit, static_argnames=("check",))
+def _sample_residuals(us, quintic, maneuver, samples, check):
+    def one(params):
+        left = lambda inputs: jnp.max(resimulate(inputs, maneuver, params, check)[0].residual_sway)
+        return left(us) / left(quintic)
+
+    return jax.vmap(one)(samples.params)

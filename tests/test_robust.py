@@ -1,5 +1,6 @@
 """Robust planning: parameter samples, the ensemble and sensitivity models, `plan_robust`
-against independent dense solutions, the single-model planner, vmap and finite differences."""
+against independent dense solutions, the single-model planner, vmap and finite differences,
+the samples balanced toward the worst served."""
 
 import jax
 import jax.numpy as jnp
@@ -9,9 +10,11 @@ import pytest
 import jaxdp
 from jaxdp.fleet.batch import batch_check
 from jaxdp.integrate import simulate
+from jaxdp.metrics import sample_residuals
 from jaxdp.model.maneuvers import goal_state, initial_state
 from jaxdp.planning import models, robust
 from jaxdp.planning.nominal import quintic_inputs
+from jaxdp.search.balance import plan_balanced
 
 P = jaxdp.CraneParams()
 B = jaxdp.maneuver("B")
@@ -326,3 +329,63 @@ def test_a_robust_plan_defaults_to_more_passes_and_keeps_converged_results():
     assert bool(default.converged) and int(default.iterations) <= 8
     eight = jaxdp.plan_robust(m, samples, jaxdp.PlannerConfig(steps=40, passes=8))
     np.testing.assert_allclose(default.us, eight.us, rtol=0, atol=1e-13)
+
+
+# --- balancing the samples ---------------------------------------------------------------
+
+
+def test_sample_residuals_are_the_residual_sway_over_the_quintics_on_each_crane():
+    # vmapped over the samples against a loop over their cranes: the plan's residual sway
+    # (jaxdp.resimulate) over the quintic's (jaxdp.plan_quintic) on each.
+    s = jaxdp.parameter_range(P, count=3, placement="lobatto", m=(250.0, 1500.0))
+    plan = jaxdp.plan(B, P, LNT)
+    check = jaxdp.Check(substeps=4, hold_steps=300, hold_substeps=4)
+    ratios = np.asarray(sample_residuals(plan.us, B, s, check))
+    q_us, _ = jaxdp.plan_quintic(B, P, N)
+    for k, mass in enumerate(np.asarray(s.params.m)):
+        crane = P._replace(m=float(mass))
+        left = lambda us: float(jnp.max(jaxdp.resimulate(us, B, crane, check)[0].residual_sway))
+        np.testing.assert_allclose(ratios[k], left(plan.us) / left(q_us), rtol=1e-9)
+    # the 495 kg plan leaves a large part of the quintic's at 250 kg, less at 875 and 1500 kg
+    assert ratios[0] > 0.2 and np.all(ratios[1:] < ratios[0]) and np.all(ratios < 1.0), ratios
+
+
+def test_balance_moves_weight_to_the_worst_served_samples():
+    s = jaxdp.parameter_range(P, count=3, placement="lobatto", m=(250.0, 1500.0))
+    w = np.asarray(s.weights)
+    same = robust.balance(s, np.array([0.2, 0.2, 0.2]))
+    np.testing.assert_allclose(same.weights, w, rtol=1e-15)
+    moved = robust.balance(s, np.array([0.4, 0.1, 0.1]), power=1.0)
+    expected = w * np.array([4.0, 1.0, 1.0])
+    np.testing.assert_allclose(moved.weights, expected / expected.sum(), rtol=1e-14)
+    np.testing.assert_array_equal(moved.params.m, s.params.m)
+    assert moved.varying == s.varying
+    np.testing.assert_allclose(robust.balance(s, np.array([0.4, 0.1, 0.1]), power=0.0).weights, w)
+    with pytest.raises(jaxdp.SettingError) as e:
+        robust.balance(s, np.array([0.1, 0.2]))
+    assert e.value.name == "ratios"
+    with pytest.raises(jaxdp.SettingError) as e:
+        robust.balance(s, np.array([0.1, 0.0, 0.2]))
+    assert e.value.name == "ratios"
+    with pytest.raises(jaxdp.SettingError) as e:
+        robust.balance(s, np.array([0.1, 0.1, 0.2]), power=-1.0)
+    assert e.value.name == "power"
+
+
+def test_a_balanced_round_lowers_the_worst_sample():
+    # Lobatto's end weights are small: the robust plan serves an end worst; one round of
+    # reweighting lowers the worst sample's residual. Zero rounds is the planner's plan.
+    s = jaxdp.parameter_range(P, count=3, placement="lobatto", m=(250.0, 1500.0))
+    planner = lambda samples: jaxdp.plan_robust(B, samples, LNT)
+    first, kept = plan_balanced(planner, B, s, rounds=0)
+    np.testing.assert_array_equal(first.us, planner(s).us)
+    assert kept is s
+    before = np.asarray(sample_residuals(first.us, B, s))
+    balanced, moved = plan_balanced(planner, B, s, rounds=1)
+    after = np.asarray(sample_residuals(balanced.us, B, s))
+    assert after.max() < before.max(), (before, after)
+    worst = int(np.argmax(before))
+    assert moved.weights[worst] > s.weights[worst]
+    with pytest.raises(jaxdp.SettingError) as e:
+        plan_balanced(planner, B, s, rounds=-1)
+    assert e.value.name == "rounds"

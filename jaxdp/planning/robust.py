@@ -49,7 +49,7 @@ from . import models
 from .planner import Plan, PlannerConfig, _is_concrete, _nominal_inputs, _optimize
 
 __all__ = ["FORMS", "PLACEMENTS", "ROBUST_PASSES", "ParameterSamples", "RobustPlan",
-           "parameter_range", "plan_robust", "robust_config"]
+           "parameter_range", "plan_robust", "robust_config", "balance"]
 
 #: Forms of `plan_robust`.
 FORMS = ("samples", "sensitivity")
@@ -340,3 +340,22 @@ def plan_robust(maneuver: Maneuver, samples: ParameterSamples,
     if _is_concrete(maneuver) and _is_concrete(samples):
         validate_maneuver(maneuver, jax.tree.map(lambda v: np.asarray(v)[0], samples.params))
     return _plan_robust_jit(maneuver, samples, config, form)
+
+
+def balance(samples: ParameterSamples, ratios: Float[ArrayLike, " S"],
+            power: float = 1.0) -> ParameterSamples:
+    """The samples reweighted toward those a plan serves worst: omega_s <- omega_s
+    (r_s / mean r)^power, normalized (`ratios` from `jaxdp.metrics.sample_residuals`;
+    power >= 0, 0 keeps the weights; `jaxdp.search.balance.plan_balanced` plans with it)."""
+    validation.number("power", power, at_least=0)
+    r = np.asarray(ratios, float)
+    w = np.asarray(samples.weights, float)
+    if r.shape != w.shape or not np.all(np.isfinite(r)) or np.any(r <= 0):
+        raise validation.SettingError(
+            "ratios", f"ratios must be finite and > 0, one per sample ({w.shape[0]}), got "
+            f"{r.tolist()}")
+    w = w * (r / r.mean()) ** power
+    return ParameterSamples(samples.params, jnp.asarray(w / w.sum(),
+                                                        jnp.asarray(samples.weights).dtype),
+                            samples.varying)
+

@@ -4,7 +4,8 @@ the sway and goal bounds, `jaxdp.limits`).
 `tf`: the gradient-based search (forward-mode slopes of smooth surrogates, an optax step, a
 polish on the true metrics), one maneuver (`search_tf`) or a batch (`search_tf_batch`);
 `grid`: the brute-force grid that verifies it; `evaluate`: the minimum-time plans executed in
-the simulator; `plots`: its figures.
+the simulator; `plots`: its figures. `balance`: robust plans whose sample weights are moved
+toward the samples the plan serves worst (`plan_balanced`).
 """
 
 from .evaluate import evaluate_tf_min as evaluate_tf_min
