@@ -177,6 +177,7 @@ def test_module_help(capsys):
         (["--maneuver", "B", "--shaper", "zvd", "--shaper-timing", "same-tf"],
          ["--shaper-timing", "longer than the shaper"]),
         (["--maneuver", "B", "--shaper", "zvx"], ["--shaper"]),
+        (["--maneuver", "B", "--within-limits", "--balance", "-1"], ["--balance", ">= 0"]),
     ],
 )
 def test_bad_input(args, names, capsys, tmp_path):
@@ -451,3 +452,28 @@ def test_shaper_baseline_is_judged_as_the_library_judges_it(tmp_path):
     assert not bool(rep.feasible)
     np.testing.assert_allclose(list(nb["joint_range"].values()), rep.joint_range, rtol=1e-9)
     assert nb["joint_range"]["d4"] == pytest.approx(0.1 / 0.7, rel=1e-4)  # 1.5 m over 1.4 m
+
+
+def test_plan_within_the_limits_for_a_payload_range():
+    # One plan for 250-1500 kg at the paper's 3.5 s held within the limits, its samples balanced
+    # once: the constrained planner's verdict agrees with the check's, the plan uses at most
+    # the limits, and the weights moved toward the light end.
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxdp", "plan", "--maneuver", "B", "--steps", "60",
+         "--payload-range", "250", "1500", "--placement", "lobatto", "--within-limits",
+         "--no-files", "--json", "-"],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )  # fmt: skip
+    s = json.loads(proc.stdout)
+    assert proc.returncode == (0 if s["ok"] else 3), proc.stderr
+    w = s["within_limits"]
+    assert w["feasible"] is s["feasible"] and w["balance_rounds"] == 1
+    assert w["multiplier_updates"] == 20
+    weights = np.asarray(w["sample_weights"])
+    assert weights.shape == (5,) and np.isclose(weights.sum(), 1.0)
+    assert weights[0] > 0.05 * 2  # Lobatto's end weight 0.05, moved to the worst-served end
+    if w["feasible"]:
+        use = s["feasibility"]["limit_use"]
+        assert max(max(v.values()) for v in (use["velocity"]["dp"],
+                                               use["acceleration"]["dp"])) <= 1.0 + 1e-9
+    assert s["robust"]["worst_ratio"] < 0.05

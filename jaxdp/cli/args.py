@@ -173,6 +173,26 @@ def add_robust_arguments(p) -> None:
                    "(the crane at the samples' mean and the derivative of its state in m)")
 
 
+def add_limits_arguments(p) -> None:
+    """--within-limits, --balance (`jaxdp.planning.constrained`, `jaxdp.search.balance`)."""
+    g = p.add_argument_group("planning within the actuator limits")
+    g.add_argument("--within-limits", action="store_true",
+                   help="plan with the joint accelerations and rates held within the crane's "
+                   "limits and the joints within their ranges (augmented Lagrangian); with "
+                   "--payload-range one plan for every payload, its samples balanced toward "
+                   "the worst served")
+    g.add_argument("--balance", type=int, default=1, metavar="ROUNDS",
+                   help="with --within-limits and --payload-range: reweightings of the "
+                   "samples by what the plan leaves on each (default 1; 0: the quadrature's "
+                   "weights)")
+
+
+def check_limits_arguments(args) -> None:
+    """--balance's range (before any work)."""
+    if args.balance < 0:
+        raise SettingError("--balance", f"--balance must be an integer >= 0, got {args.balance}")
+
+
 def add_shaper_arguments(p) -> None:
     """--shaper, --shaper-timing (the input-shaping baseline, `jaxdp.planning.shaping`)."""
     from ..planning.shaping import SHAPERS, TIMINGS

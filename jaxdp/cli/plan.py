@@ -77,7 +77,9 @@ JSON keys: residual_sway_deg {quintic: [th5, th6], dp: [th5, th6]}, ratio
   effort, steps, tf_s, penalty, passes, substeps, dtype, maneuver {name,
   description, custom, q0, qf {th1_deg, .., d4_m}, tf_s, sway0 {th5_deg,
   th5_dot_deg_s, th6_deg, th6_dot_deg_s}}, evaluation, units, jax_version,
-  jaxdp_version, device, x64, files; with --payload-range also robust
+  jaxdp_version, device, x64, files; with --within-limits also within_limits
+  {feasible, max_violation, multiplier_updates, balance_rounds, sample_weights}; with
+  --payload-range also robust
   {payload_range_kg, samples, placement, form, sample_payloads_kg,
   sample_weights, payloads_kg (the payloads judged: 11 across the range and the
   samples), residual_sway_deg {quintic, dp: [[th5, th6] per payload]}, ratio,
@@ -118,6 +120,7 @@ def add_parser(sub) -> None:
     cli_args.add_dtype_argument(p)
     cli_args.add_bounds_arguments(p)
     cli_args.add_robust_arguments(p)
+    cli_args.add_limits_arguments(p)
     cli_args.add_shaper_arguments(p)
     p.set_defaults(func=run)
 
@@ -143,18 +146,21 @@ def run(args) -> int:
     name, m, params, config, custom = setup(args)
     bounds = cli_args.safety_bounds(args)
     samples = cli_args.robust_samples(args, params)
+    cli_args.check_limits_arguments(args)
+    within = args.balance if args.within_limits else None
     shaped = None
     if args.shaper is not None:  # before planning: a shaper longer than tf is an input error
         shaped = shaped_baseline(m, params, config.steps, args.shaper, args.shaper_timing,
                                  args.payload_range)
     kind = "" if samples is None else (f" robust for {args.payload_range[0]:g}-"
                                       f"{args.payload_range[1]:g} kg")
+    kind += " within the limits" if args.within_limits else ""
     notice(args, f"jaxdp plan: maneuver {name}, {config.method}{kind}, N = {config.steps}: "
            "compiling the planner and the check on first use")
     try:
         summary, arrays = plan_summary(name, m, params, config, custom, bounds,
                                        args.compile_cache, samples, args.robust_form,
-                                       args.payload_range, shaped)
+                                       args.payload_range, shaped, within)
     except PlanFailed as e:
         error(str(e))
         return EXIT_FAILED
@@ -305,8 +311,13 @@ def _shaper_block(shaped, m, params, config, bounds, quintic_deg, robust, cache)
     return block
 
 
+#: The multiplier updates of `jaxdp plan --within-limits` (the default 14 left a balanced
+#: robust plan of B 0.6 % over a limit; experiments/robust_within_limits.py).
+WITHIN_LIMITS_OUTER = 20
+
+
 def plan_summary(name, m, params, config, custom, bounds=None, cache=None, samples=None,
-                 form="samples", payload_range=None, shaped=None):
+                 form="samples", payload_range=None, shaped=None, within=None):
     """Plan, judge the plan and its quintic; return (summary dict, arrays dict). Raises
     PlanFailed. The summary's keys carry their units (`jaxdp.units`); the arrays are SI.
     `cache`: the compilation cache's folder, where the planner and the check are kept as
@@ -314,7 +325,9 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     robust plan (`jaxdp.plan_robust` in `form`), judged on `params` as any plan and across
     `payload_range` (lo, hi) kg, default the samples' (the summary's "robust" block).
     `shaped`: the input-shaping baseline (`shaped_baseline`), judged beside the quintic (the
-    "shaper" block)."""
+    "shaper" block). `within`: None, or the rounds of balancing for a plan within the
+    actuator limits and joint ranges (`jaxdp.planning.constrained.plan_constrained`, with
+    `samples` balanced by `jaxdp.search.balance.plan_balanced`; the "within_limits" block)."""
     from .._version import __version__
     from ..limits import CONSTRAINT_NAMES, LimitReport, SafetyBounds, joint_range_reasons
     from ..metrics import Check, Metrics, Trajectory
@@ -322,7 +335,26 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     from ..planning import planner
 
     bounds = SafetyBounds() if bounds is None else bounds
-    if samples is None:
+    constrained = {}
+    if within is not None:
+        from ..planning.constrained import ALConfig, plan_constrained
+        from ..search.balance import plan_balanced
+
+        al = ALConfig(outer=WITHIN_LIMITS_OUTER)
+
+        def plan():
+            make = lambda s: plan_constrained(m, params, config, al=al, samples=s)
+            if samples is None:
+                c, used = make(None), None
+            else:
+                c, used = plan_balanced(make, m, samples, rounds=within)
+            constrained.update(
+                feasible=bool(c.feasible), max_violation=float(c.max_violation),
+                multiplier_updates=al.outer,
+                balance_rounds=None if samples is None else within,
+                sample_weights=None if used is None else np.asarray(used.weights).tolist())
+            return c.plan
+    elif samples is None:
         plan = lambda: planner.Plan(*compiled.call(
             "plan", lambda m_, p_: planner.plan(m_, p_, config), (m, params), config, cache))
     else:
@@ -432,6 +464,8 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
         "x64": bool(jax.config.jax_enable_x64),
         "files": {},
     }
+    if constrained:
+        summary["within_limits"] = constrained
     if samples is not None:
         if payload_range is None:
             payload_range = (np.min(samples.params.m), np.max(samples.params.m))
@@ -539,6 +573,15 @@ def format_table(summary: dict) -> str:
     if "feasibility" in s:
         lines.extend(_feasibility_lines(s))
     lines.append(verdict_line(s["verdict"]))
+    if "within_limits" in s:
+        w = s["within_limits"]
+        line = (f"planned within the limits (augmented Lagrangian, {w['multiplier_updates']} "
+                f"multiplier updates): {'met' if w['feasible'] else 'NOT met'}, largest "
+                f"violation {w['max_violation']:.3g} of a limit")
+        if w["sample_weights"] is not None:
+            line += (f"; samples balanced in {w['balance_rounds']} round(s), weights "
+                     + ", ".join(f"{v:.3f}" for v in w["sample_weights"]))
+        lines.append(line)
     if "robust" in s:
         lines.extend(_robust_lines(s["robust"]))
     if "shaper" in s:
