@@ -63,6 +63,7 @@ from .planning.robust import ParameterSamples as ParameterSamples
 from .planning.robust import RobustPlan as RobustPlan
 from .planning.robust import parameter_range as parameter_range
 from .planning.robust import plan_robust as plan_robust
+from .search.balance import plan_balanced as plan_balanced
 from .search.grid import tf_grid as tf_grid
 from .search.tf import SearchResult as SearchResult
 from .search.tf import TFSearchSettings as TFSearchSettings
