@@ -177,7 +177,13 @@ def test_module_help(capsys):
         (["--maneuver", "B", "--shaper", "zvd", "--shaper-timing", "same-tf"],
          ["--shaper-timing", "longer than the shaper"]),
         (["--maneuver", "B", "--shaper", "zvx"], ["--shaper"]),
-        (["--maneuver", "B", "--within-limits", "--balance", "-1"], ["--balance", ">= 0"]),
+        (["--maneuver", "B", "--within-limits", "--payload-range", "250", "1500", "--balance",
+          "-1"], ["--balance", ">= 0"]),
+        (["--maneuver", "B", "--balance", "2"], ["--balance", "needs --within-limits"]),
+        (["--maneuver", "B", "--within-limits", "--balance", "2"],
+         ["--balance", "needs --payload-range"]),
+        (["--maneuver", "B", "--within-limits", "--payload-range", "250", "1500",
+          "--robust-form", "sensitivity"], ["--robust-form", "samples form"]),
     ],
 )
 def test_bad_input(args, names, capsys, tmp_path):

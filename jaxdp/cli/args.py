@@ -181,16 +181,30 @@ def add_limits_arguments(p) -> None:
                    "limits and the joints within their ranges (augmented Lagrangian); with "
                    "--payload-range one plan for every payload, its samples balanced toward "
                    "the worst served")
-    g.add_argument("--balance", type=int, default=1, metavar="ROUNDS",
+    g.add_argument("--balance", type=int, default=None, metavar="ROUNDS",
                    help="with --within-limits and --payload-range: reweightings of the "
                    "samples by what the plan leaves on each (default 1; 0: the quadrature's "
                    "weights)")
 
 
-def check_limits_arguments(args) -> None:
-    """--balance's range (before any work)."""
-    if args.balance < 0:
-        raise SettingError("--balance", f"--balance must be an integer >= 0, got {args.balance}")
+def check_limits_arguments(args) -> int | None:
+    """--within-limits and --balance checked before any work: the rounds of balancing for a
+    plan within the limits (1 unless given), or None without --within-limits."""
+    if args.balance is not None:
+        if not args.within_limits:
+            raise SettingError("--balance", "--balance needs --within-limits")
+        if args.payload_range is None:
+            raise SettingError("--balance", "--balance needs --payload-range (it reweights "
+                               "the payload samples)")
+        if args.balance < 0:
+            raise SettingError("--balance",
+                               f"--balance must be an integer >= 0, got {args.balance}")
+    if not args.within_limits:
+        return None
+    if args.payload_range is not None and args.robust_form != "samples":
+        raise SettingError("--robust-form", "--within-limits plans the samples form; "
+                           f"--robust-form {args.robust_form} is not supported with it")
+    return 1 if args.balance is None else args.balance
 
 
 def add_shaper_arguments(p) -> None:

@@ -146,8 +146,7 @@ def run(args) -> int:
     name, m, params, config, custom = setup(args)
     bounds = cli_args.safety_bounds(args)
     samples = cli_args.robust_samples(args, params)
-    cli_args.check_limits_arguments(args)
-    within = args.balance if args.within_limits else None
+    within = cli_args.check_limits_arguments(args)
     shaped = None
     if args.shaper is not None:  # before planning: a shaper longer than tf is an input error
         shaped = shaped_baseline(m, params, config.steps, args.shaper, args.shaper_timing,
