@@ -26,8 +26,8 @@ import time
 import _common as C
 from robust_vs_payload import PAYLOADS, RANGE, TF, _percent  # the same payloads and format
 
-from jaxdp.planning.constrained import ALConfig, plan_constrained
-from jaxdp.search.balance import plan_balanced
+from jaxdp.planning.constrained import plan_constrained
+from jaxdp.search.balance import BALANCED_AL, plan_balanced
 
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
 
@@ -39,8 +39,9 @@ def main():
     ap.add_argument("--maneuvers", default="ABC")
     ap.add_argument("--rounds", type=int, default=1,
                     help="reweightings of the balanced constrained plan (default 1)")
-    ap.add_argument("--outer", type=int, default=20,
-                    help="augmented-Lagrangian updates of the balanced plan (default 20)")
+    ap.add_argument("--outer", type=int, default=BALANCED_AL.outer,
+                    help="augmented-Lagrangian updates of the balanced plan (default "
+                    f"{BALANCED_AL.outer}, jaxdp.search.balance.BALANCED_AL)")
     args = ap.parse_args()
     N = args.steps
     params = jaxdp.CraneParams()
@@ -70,7 +71,7 @@ def main():
         seconds = time.perf_counter() - t1  # with compilation
         plans["robust, within the limits"] = (c.plan, c)
         C.log(name, f"plans in {t1 - t0:.1f} s + {seconds:.1f} s (constrained, compiling)")
-        al = ALConfig(outer=args.outer)
+        al = BALANCED_AL._replace(outer=args.outer)
         b, balanced = plan_balanced(
             lambda s: plan_constrained(m, params, config, al=al, samples=s), m, samples,
             rounds=args.rounds)

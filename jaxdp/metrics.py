@@ -245,7 +245,6 @@ def sampled_peak(a: Float[ArrayLike, " T *rest"]) -> Float[Array, "*rest"]:
     return jnp.maximum(jnp.max(a, axis=0), jnp.max(refined, axis=0, initial=-jnp.inf))
 
 
-
 def sample_residuals(us: Float[ArrayLike, "N 4"], maneuver: Maneuver, samples: ParameterSamples,
                      check: Check = Check()) -> Float[Array, " S"]:
     """What held inputs `us` leave on each sample's crane over what the quintic leaves on it:

@@ -310,11 +310,6 @@ def _shaper_block(shaped, m, params, config, bounds, quintic_deg, robust, cache)
     return block
 
 
-#: The multiplier updates of `jaxdp plan --within-limits` (the default 14 left a balanced
-#: robust plan of B 0.6 % over a limit; experiments/robust_within_limits.py).
-WITHIN_LIMITS_OUTER = 20
-
-
 def plan_summary(name, m, params, config, custom, bounds=None, cache=None, samples=None,
                  form="samples", payload_range=None, shaped=None, within=None):
     """Plan, judge the plan and its quintic; return (summary dict, arrays dict). Raises
@@ -336,10 +331,10 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
     bounds = SafetyBounds() if bounds is None else bounds
     constrained = {}
     if within is not None:
-        from ..planning.constrained import ALConfig, plan_constrained
+        from ..planning.constrained import plan_constrained
+        from ..search.balance import BALANCED_AL as al
         from ..search.balance import plan_balanced
 
-        al = ALConfig(outer=WITHIN_LIMITS_OUTER)
 
         def plan():
             make = lambda s: plan_constrained(m, params, config, al=al, samples=s)

@@ -358,4 +358,3 @@ def balance(samples: ParameterSamples, ratios: Float[ArrayLike, " S"],
     return ParameterSamples(samples.params, jnp.asarray(w / w.sum(),
                                                         jnp.asarray(samples.weights).dtype),
                             samples.varying)
-

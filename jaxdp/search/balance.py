@@ -21,9 +21,15 @@ from typing import Any
 from .. import validation
 from ..metrics import Check, sample_residuals
 from ..model.maneuvers import Maneuver
+from ..planning.constrained import ALConfig
 from ..planning.robust import ParameterSamples, balance
 
-__all__ = ["plan_balanced"]
+__all__ = ["BALANCED_AL", "plan_balanced"]
+
+#: The augmented Lagrangian for a balanced plan within the limits (`plan_constrained`'s `al`):
+#: 20 multiplier updates, where the default 14 left B's balanced robust plan at 3.5 s 0.6 %
+#: over a limit (experiments/robust_within_limits.py).
+BALANCED_AL = ALConfig(outer=20)
 
 
 def plan_balanced(planner: Callable[[ParameterSamples], Any], maneuver: Maneuver,
@@ -35,7 +41,7 @@ def plan_balanced(planner: Callable[[ParameterSamples], Any], maneuver: Maneuver
     Args:
       planner: samples -> a plan: a `RobustPlan` or `Plan` (its `us`) or a
         `ConstrainedPlan` (its `plan.us`), e.g.
-        ``lambda s: plan_constrained(m, params, config, samples=s)``.
+        ``lambda s: plan_constrained(m, params, config, al=BALANCED_AL, samples=s)``.
       maneuver: the maneuver the planner plans (for the measure).
       samples: the first round's samples (`jaxdp.parameter_range`).
       rounds: reweightings (>= 0; 0: the planner's plan as it is).
