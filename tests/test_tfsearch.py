@@ -166,6 +166,86 @@ def test_status_codes_on_contrived_cases(search):
     assert list(T.STATUS) == [0, 1, 2, 3]
 
 
+def _polish_state(lo, c_lo, hi, c_hi, step=0.64, last=0.0, n_polish=4):
+    """A search state at the polish: the bracket (lo, hi; 0 / inf for none) and the true
+    constraint vectors there (`CONSTRAINT_NAMES`, then the joint ranges)."""
+    n = len(T.CONSTRAINT_NAMES) + len(T.JOINT_RANGE_NAMES)
+    fill = lambda c: jnp.full((n,), jnp.inf) if c is None else jnp.asarray(c, float)
+    st = T._State(*([jnp.nan] * len(T._State._fields)))
+    return st._replace(lo=jnp.asarray(lo, float), v_lo=fill(c_lo), hi=jnp.asarray(hi, float),
+                       v_hi=fill(c_hi), step=jnp.asarray(step), last=jnp.asarray(last),
+                       n_polish=jnp.asarray(n_polish))
+
+
+def test_polish_steps_from_a_nearly_feasible_probe_and_across_a_bracket():
+    n = len(T.CONSTRAINT_NAMES) + len(T.JOINT_RANGE_NAMES)
+    offset = math.log1p(SETTINGS.rtol) / 3
+    log_lo, log_hi = math.log(1.0), math.log(10.0)
+    no_slope = jnp.full((n,), jnp.nan)
+    # a probe at 4.47 s 0.09 % past a joint range (no smooth slope) after the one-sided step
+    # has doubled to 0.64: the next probe moves by the violation (slope -1) and rtol / 3, not
+    # by the doubling step (which went to the interval's end)
+    c = np.full(n, -0.5)
+    c[-1] = 0.0009
+    st = _polish_state(4.47, c, np.inf, None)
+    r, _, last = T._polish_step(st, 4.47, False, no_slope, SETTINGS, log_lo, log_hi)
+    assert float(r) - math.log(4.47) == pytest.approx(0.0009 + offset, rel=1e-9)
+    assert float(last) == pytest.approx(0.0009 + offset, rel=1e-9)
+    # the next one-sided step is at least twice the last, however small Newton's
+    st = _polish_state(4.47, c, np.inf, None, last=0.01)
+    r, _, last = T._polish_step(st, 4.47, False, no_slope, SETTINGS, log_lo, log_hi)
+    assert float(r) - math.log(4.47) == pytest.approx(0.02, rel=1e-9)
+    # from the feasible side likewise: down by at least twice the last
+    st = _polish_state(0.0, None, 4.6, np.full(n, -1e-4), last=0.01)
+    r, _, _ = T._polish_step(st, 4.6, True, no_slope, SETTINGS, log_lo, log_hi)
+    assert math.log(4.6) - float(r) == pytest.approx(0.02, rel=1e-9)
+    # bracketed: the secant runs on the constraint binding at lo (+0.1 there, -0.1 at hi),
+    # not on the largest at hi (a joint resting at its range's end, 0 at both): the midpoint
+    # (plus rtol / 3), where the largest constraint's secant would sit at hi
+    c_lo, c_hi = np.full(n, -0.5), np.full(n, -0.5)
+    c_lo[8], c_hi[8] = 0.1, -0.1
+    c_lo[-2] = c_hi[-2] = 0.0
+    st = _polish_state(4.0, c_lo, 4.4, c_hi, step=0.01, n_polish=0)
+    r, step, last = T._polish_step(st, 4.4, True, no_slope, SETTINGS, log_lo, log_hi)
+    mid = 0.5 * (math.log(4.0) + math.log(4.4))
+    assert float(r) == pytest.approx(mid - offset, rel=1e-12)
+    assert float(step) == 0.01 and float(last) == 0.0
+
+
+def test_search_past_an_infeasible_local_minimum(monkeypatch):
+    # a synthetic binding constraint not monotone in tf (as a robust plan's can be): an
+    # infeasible local minimum of 0.75 at 3.7 s, a bump, and its root at 4.6745 s. The
+    # gradient phase settles in the minimum; after `patience` steps without progress the
+    # polish takes over with the probes left and closes the bracket at the root
+    root = 3.9 + (1.2 + math.sqrt(1.2**2 + 12 * 0.87)) / 6
+
+    def g_of(s):
+        u = jnp.exp(s)
+        return 0.75 + 3 * (u - 3.7) ** 2 - 6 * jnp.maximum(u - 3.9, 0.0) ** 2
+
+    def probe(s, m, params, config, settings, check, slopes, form="samples"):
+        g0, dg0 = jax.jvp(g_of, (s,), (jnp.ones_like(s),))
+        g = jnp.full(13, -1.0).at[2].set(g0)  # constraint 2: a joint's rate
+        dg = jnp.zeros(13).at[2].set(dg0) if slopes else jnp.full(13, jnp.nan)
+        z4, z2 = jnp.zeros(4), jnp.zeros(2)
+        rep = T.LimitReport(z4, z4, z2, z2, z4, g, g0, g0 <= 0, g0 <= 0, jnp.array(True),
+                            jnp.full(4, -1.0))
+        return g, dg, rep
+
+    monkeypatch.setattr(T, "_probe", probe)
+    m = jaxdp.maneuver("A")
+    r = jax.jit(lambda m: T._search(m, P, LNT, SETTINGS, None))(m)
+    assert int(r.status) == 0, r
+    assert root <= float(r.tf_min) <= root * (1 + SETTINGS.rtol)
+    assert float(r.tf_below) < root <= float(r.tf_min)
+    assert int(r.gradient_steps) < SETTINGS.iterations
+    assert int(r.gradient_steps) + int(r.probes) <= SETTINGS.iterations + SETTINGS.polish_steps
+    # without the patience the gradient phase spends every one of its steps there
+    slow = SETTINGS._replace(patience=SETTINGS.iterations + 1)
+    r = jax.jit(lambda m: T._search(m, P, LNT, slow, None))(m)
+    assert int(r.gradient_steps) == SETTINGS.iterations
+
+
 def test_check_on_the_planning_grid(search):
     # check_dt >= tf / N everywhere: the planner's own rollout is judged, the window simulated
     # in steps of check_dt; the same numbers as re-simulating the plan at the planner's step

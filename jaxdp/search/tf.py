@@ -42,14 +42,18 @@ the true metrics:
    `max_step`, through `optax.sgd`; or `"adam"`), safeguarded like a safeguarded Newton root
    finder: the points where the penalty's derivative was negative and positive bracket its
    minimum, and a step leaving the bracket is a bisection. A case stops when |d s| < `xtol`
-   (or after `iterations` steps). In 1-D this is Newton's method on the binding constraint:
-   a few steps from the warm start.
+   (or after `iterations` steps, or `patience` steps without progress: no new feasible tf
+   below the best and no smaller true violation, as at an infeasible local minimum of a
+   constraint that is not monotone in tf). In 1-D this is Newton's method on the binding
+   constraint: a few steps from the warm start.
 3. *Polish* with the true metrics (`LimitReport.ok`, the joint ranges included: they have no
    smooth surrogate, so the gradient phase does not see them): every iteration's plan
    (gradient steps included) updates a bracket, the smallest feasible tf (hi) and the largest
-   infeasible tf below it (lo); probes continue by Newton on the true violation (with the
-   smooth slope of the binding constraint; none where a joint range binds) aimed rtol / 3
-   past the root, the secant or bisection inside a bracket, until hi / lo - 1 <= `rtol`
+   infeasible tf below it (lo); probes continue by Newton on the binding constraint (the
+   one largest at lo, the same at both ends; its smooth surrogate's slope, or the joint
+   rates' scaling g + 1 ~ 1 / tf where it is a joint range or the slope has the wrong sign)
+   aimed rtol / 3 past the root, a one-sided step at least twice the last, the secant or
+   bisection inside a bracket, until hi / lo - 1 <= `rtol`
    (0.1 %). The answer tf_min = hi is always verified feasible.
 
 **True metrics**: the plan re-simulated on the nonlinear model with RK4 steps of at most
@@ -83,6 +87,7 @@ from .. import batching, validation
 from ..fleet.scenarios import Scenarios, validate_scenarios
 from ..limits import (
     CONSTRAINT_NAMES,
+    JOINT_RANGE_NAMES,
     LimitReport,
     SafetyBounds,
     limit_report,
@@ -138,7 +143,12 @@ class TFSearchSettings(NamedTuple):
       learning_rate, final_learning_rate: Adam's step schedule (optimizer "adam" only).
       temperature: soft-max temperature of the surrogates, a fraction of each bound (> 0).
       xtol: the gradient phase stops a case when |d log tf| < xtol.
-      polish_steps: maximum true-metric probes of the polish, >= 1.
+      patience: it also stops after this many steps without progress (no new smallest
+        feasible tf and no smaller true violation): stuck at an infeasible local minimum of
+        the surrogates, which a constraint non-monotone in tf (a robust plan's) can have,
+        the probes go to the polish instead (>= 1).
+      polish_steps: true-metric probes of the polish, >= 1, and the gradient steps left
+        unused (a case takes at most iterations + polish_steps probes in all).
       polish_step: first relative step of the bracketing when no slope is known (doubles).
       rtol: converged when an infeasible tf lies within tf_min / (1 + rtol).
       upper_factor: the interval's upper end, as a multiple of the quintic warm start (> 1).
@@ -155,6 +165,7 @@ class TFSearchSettings(NamedTuple):
     final_learning_rate: float = 0.002
     temperature: float = 0.003
     xtol: float = 1e-4
+    patience: int = 3
     polish_steps: int = 10
     polish_step: float = 0.01
     rtol: float = 1e-3
@@ -175,6 +186,7 @@ class TFSearchSettings(NamedTuple):
         SafetyBounds(*self.bounds).validate()
         v.integer("iterations", self.iterations, 0)
         v.integer("polish_steps", self.polish_steps, 1)
+        v.integer("patience", self.patience, 1)
         v.integer("hold_steps", self.hold_steps, 1)
         v.choice("optimizer", self.optimizer, OPTIMIZERS)
         for name in ("learning_rate", "final_learning_rate", "rho", "max_step", "temperature",
@@ -458,11 +470,14 @@ class _State(NamedTuple):
     left: jnp.ndarray  # penalty bracket in log tf: d penalty / ds < 0 at left, > 0 at right
     right: jnp.ndarray
     lo: jnp.ndarray  # true bracket in tf: lo infeasible (0: none), hi feasible (inf: none)
-    v_lo: jnp.ndarray
+    v_lo: jnp.ndarray  # the true constraints at lo and hi: constraints, joint ranges (17,)
     hi: jnp.ndarray
     v_hi: jnp.ndarray
     rep_hi: LimitReport
     step: jnp.ndarray  # polish step without a slope (log), doubling
+    last: jnp.ndarray  # the last one-sided polish step (log; 0 once bracketed)
+    best_v: jnp.ndarray  # the smallest true violation so far
+    stall: jnp.ndarray  # gradient steps since the last progress
     done: jnp.ndarray
     closed: jnp.ndarray
     top: jnp.ndarray  # infeasible at the interval's upper end
@@ -511,37 +526,52 @@ def _gradient_step(st: _State, g, dg, opt, settings, s_lo, s_hi):
 
 
 def _polish_step(st: _State, t, feasible, slope, settings, log_lo, log_hi):
-    """The next probe (log tf) from the true bracket (see `search_tf`); returns (r, step)."""
+    """The next probe (log tf) from the true bracket (see `search_tf`); returns (r, step,
+    last)."""
     offset = math.log1p(settings.rtol) / 3.0
     have_hi, have_lo = jnp.isfinite(st.hi), st.lo > 0
     a = jnp.log(jnp.maximum(st.lo, 1e-30))
     b = jnp.log(jnp.where(have_hi, st.hi, 1.0))
+    # the binding constraint: the infeasible end's largest (else the feasible end's), the same
+    # one at both ends, so that a constraint resting at 0 (a joint at its range's end) does
+    # not hide the feasible end's margin
+    i = jnp.argmax(jnp.where(have_lo, st.v_lo, st.v_hi))
+    v_a, v_b, slope = st.v_lo[i], st.v_hi[i], slope[i]
     slope_ok = jnp.isfinite(slope) & (slope < 0)
-    # Newton on the violation v from the end just probed (v / slope, the slope of the
-    # binding constraint's smooth surrogate), aimed rtol / 3 past the root so that the next
-    # probe lands on the other side of it
-    end, v_end = jnp.where(feasible, b, a), jnp.where(feasible, st.v_hi, st.v_lo)
+    # Newton on its value v from the end just probed (v / slope, the slope of its smooth
+    # surrogate), aimed rtol / 3 past the root so that the next probe lands on the other side
+    # of it. Without a usable slope (a joint range, or a surrogate growing with tf) the slope
+    # is taken as -1, the joint rates' scaling (g + 1 ~ 1 / tf; an acceleration's, 1 / tf^2,
+    # would give a step half as long): a nearly feasible probe then moves a little, not by
+    # the doubling step
+    end, v_end = jnp.where(feasible, b, a), jnp.where(feasible, v_b, v_a)
     dx = -v_end / jnp.where(slope_ok, slope, -1.0)
-    newton_ok = slope_ok & jnp.isfinite(dx)
+    newton_ok = jnp.isfinite(dx)
     aim = jnp.where(feasible, -offset, offset)
     r_newton = end + jnp.where(newton_ok, dx, 0.0) + aim
     # bracketed: Newton if it stays inside, else the secant, every third probe bisection
-    v_a = jnp.where(jnp.isfinite(st.v_lo), st.v_lo, 1.0)
-    frac = jnp.clip(v_a / jnp.maximum(v_a - st.v_hi, 1e-30), 0.0, 1.0)
+    v_a = jnp.where(jnp.isfinite(v_a), v_a, 1.0)
+    frac = jnp.clip(v_a / jnp.maximum(v_a - v_b, 1e-30), 0.0, 1.0)
     r_secant = a + (b - a) * frac + aim
     guard = jnp.minimum(0.25 * (b - a), offset)
-    inside = newton_ok & (r_newton > a + guard) & (r_newton < b - guard)
+    inside = slope_ok & newton_ok & (r_newton > a + guard) & (r_newton < b - guard)
     r_in = jnp.where(inside, r_newton, r_secant)
     r_in = jnp.where(st.n_polish % 3 == 2, 0.5 * (a + b), r_in)
     r_in = jnp.clip(r_in, a + guard, b - guard)
-    # one side only: Newton (at most 4 steps away) or a doubling step
-    down = b + jnp.clip(jnp.where(newton_ok, r_newton - b, -st.step), -4.0 * st.step, -offset)
+    # one side only: Newton (at most 4 steps away) or a doubling step, and at least twice
+    # the last one-sided step, so that a Newton step falling short again and again (a
+    # constraint flatter in tf than its slope says) still reaches the other side in a few
+    # probes
+    least = jnp.maximum(offset, 2.0 * st.last)
+    down = b + jnp.clip(jnp.where(newton_ok, r_newton - b, -st.step), -4.0 * st.step, -least)
     up_from = jnp.log(jnp.maximum(st.lo, t))
-    up = up_from + jnp.clip(jnp.where(newton_ok, r_newton - up_from, st.step), offset,
+    up = up_from + jnp.clip(jnp.where(newton_ok, r_newton - up_from, st.step), least,
                             4.0 * st.step)
-    r = jnp.where(have_hi & have_lo, r_in, jnp.where(have_hi, down, up))
-    step = jnp.where(have_hi & have_lo, st.step, 2.0 * st.step)
-    return jnp.clip(r, log_lo, log_hi), step
+    both = have_hi & have_lo
+    r = jnp.clip(jnp.where(both, r_in, jnp.where(have_hi, down, up)), log_lo, log_hi)
+    step = jnp.where(both, st.step, 2.0 * st.step)
+    last = jnp.where(both, 0.0, jnp.abs(r - jnp.where(have_hi, b, up_from)))
+    return r, step, last
 
 
 def _search(m, params, config, settings, check, form="samples"):
@@ -555,6 +585,8 @@ def _search(m, params, config, settings, check, form="samples"):
     opt = _optimizer(settings)
     log_rtol = math.log1p(settings.rtol)
     inf = jnp.asarray(jnp.inf, dtype)
+    n_constraints = len(CONSTRAINT_NAMES) + len(JOINT_RANGE_NAMES)
+    inf_c = jnp.full((n_constraints,), jnp.inf, dtype)
     shapes = jax.eval_shape(lambda s_: _probe(s_, m, params, config, settings, check,
                                               False, form)[2], s0)
     empty = jax.tree.map(
@@ -565,8 +597,10 @@ def _search(m, params, config, settings, check, form="samples"):
     init = _State(
         k=jnp.array(0), s=s0, phase=jnp.array(0 if slopes else 1), n_grad=jnp.array(0),
         n_polish=jnp.array(0), opt_state=opt.init(s0), left=-inf, right=inf,
-        lo=jnp.zeros((), dtype), v_lo=inf, hi=inf, v_hi=inf, rep_hi=empty,
-        step=jnp.asarray(math.log1p(settings.polish_step), dtype), done=false, closed=false,
+        lo=jnp.zeros((), dtype), v_lo=inf_c, hi=inf, v_hi=inf_c, rep_hi=empty,
+        step=jnp.asarray(math.log1p(settings.polish_step), dtype), last=jnp.zeros((), dtype),
+        best_v=inf, stall=jnp.array(0),
+        done=false, closed=false,
         top=false, nonfinite=false, hist_t=nan_hist, hist_phase=jnp.full((total,), -1),
         hist_v=nan_hist, hist_g=nan_hist,
     )  # fmt: skip
@@ -574,14 +608,15 @@ def _search(m, params, config, settings, check, form="samples"):
     def body(st: _State) -> _State:
         g, dg, rep = _probe(st.s, m, params, config, settings, check, slopes, form)
         t, v, feas = jnp.exp(st.s), rep.violation, rep.ok
+        c = jnp.where(rep.finite, jnp.concatenate([rep.constraints, rep.joint_range]), inf)
         # the true bracket: every probe counts, gradient steps included
         better = feas & (t < st.hi)
-        hi, v_hi = jnp.where(better, t, st.hi), jnp.where(better, v, st.v_hi)
+        hi, v_hi = jnp.where(better, t, st.hi), jnp.where(better, c, st.v_hi)
         rep_hi = jax.tree.map(lambda x, y: jnp.where(better, x, y), rep, st.rep_hi)
         new_lo = ~feas & (t > st.lo) & (t < hi)
-        lo, v_lo = jnp.where(new_lo, t, st.lo), jnp.where(new_lo, v, st.v_lo)
+        lo, v_lo = jnp.where(new_lo, t, st.lo), jnp.where(new_lo, c, st.v_lo)
         reset = lo >= hi
-        lo, v_lo = jnp.where(reset, 0.0, lo), jnp.where(reset, inf, v_lo)
+        lo, v_lo = jnp.where(reset, 0.0, lo), jnp.where(reset, inf_c, v_lo)
         top = st.top | (~feas & (st.s >= log_hi - 1e-12))
         nonfinite = st.nonfinite | ~rep.finite
         have_hi = jnp.isfinite(hi)
@@ -600,22 +635,26 @@ def _search(m, params, config, settings, check, form="samples"):
             s_g, opt_state, left, right, conv = _gradient_step(st, g, dg, opt, settings,
                                                                log_lo, log_hi)
             n_grad = st.n_grad + in_grad
-            grad_next = in_grad & ~conv & (n_grad < K)
+            margin = jnp.where(jnp.isfinite(st.best_v), 1e-3 * jnp.abs(st.best_v), 0.0)
+            progress = better | (v < st.best_v - margin)
+            stall = jnp.where(progress, 0, st.stall + 1)
+            grad_next = in_grad & ~conv & (n_grad < K) & (stall < settings.patience)
         else:
             s_g, opt_state, left, right = st.s, st.opt_state, st.left, st.right
-            n_grad, grad_next = st.n_grad, false
-        # the true binding constraint's slope; a joint range has no smooth surrogate (NaN:
-        # the polish takes no Newton step from it)
-        binds_range = jnp.max(rep.joint_range) >= jnp.max(rep.constraints)
-        slope = jnp.where(binds_range, jnp.nan, dg[jnp.argmax(rep.constraints)])
-        s_p, step = _polish_step(st, t, feas, slope, settings, log_lo, log_hi)
+            n_grad, grad_next, stall = st.n_grad, false, st.stall
+        # the true constraints' slopes at this probe; a joint range has no smooth surrogate
+        # (NaN: the polish takes no Newton step from it)
+        slope = jnp.concatenate([dg, jnp.full((len(JOINT_RANGE_NAMES),), jnp.nan, dg.dtype)])
+        s_p, step, last = _polish_step(st, t, feas, slope, settings, log_lo, log_hi)
         n_polish = st.n_polish + ~in_grad
         phase = jnp.where(grad_next, 0, 1)
-        done = closed | (top & ~have_hi) | (n_polish >= P)
+        done = closed | (top & ~have_hi) | (n_polish >= P + K - n_grad)
         return st._replace(
             k=st.k + 1, s=jnp.where(grad_next, s_g, s_p), phase=phase, n_grad=n_grad,
             n_polish=n_polish, opt_state=opt_state, left=left, right=right,
-            step=jnp.where(grad_next, st.step, step), done=done,
+            step=jnp.where(grad_next, st.step, step), last=jnp.where(grad_next, st.last, last),
+            best_v=jnp.minimum(st.best_v, v), stall=stall,
+            done=done,
         )  # fmt: skip
 
     st = jax.lax.while_loop(lambda st: (st.k < total) & ~st.done, body, init)
