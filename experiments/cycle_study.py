@@ -29,9 +29,10 @@ With `--evaluate mujoco` each finite plan is also executed on the site in C MuJo
 residual sway.
 
     python experiments/cycle_study.py [--n 6] [--seed 0] [--steps 150] [--brute-force-n 2]
-        [--grid 8] [--evaluate mujoco]
+        [--grid 8] [--evaluate mujoco] [--clearance 0.05] [--tag TAG]
 
-Writes results/cycle_study.json and results/cycle_study.md. About 10 minutes at the sizes
+Writes results/cycle_study.json and results/cycle_study.md (with `--tag`,
+cycle_study_TAG.*). About 10 minutes at the sizes
 above on a 2-core CPU.
 """
 
@@ -72,10 +73,10 @@ def sites():
     return [("default", base), ("tall stake row", tall)]
 
 
-def plan_case(site, pick, drop, steps, check, tf=None):
+def plan_case(site, pick, drop, steps, check, tf=None, clearance=CLEARANCE):
     """(move or None, reason, detail, path seconds): one `plan_cycle`, failures recorded."""
     try:
-        move = jaxdp.plan_cycle(site, pick, drop, P, clearance=CLEARANCE, steps=steps, tf=tf,
+        move = jaxdp.plan_cycle(site, pick, drop, P, clearance=clearance, steps=steps, tf=tf,
                                 check=check)
     except NoPathError as e:
         return None, "no path", e.path.reason, float(e.path.seconds)
@@ -109,7 +110,7 @@ SIM_EMPTY = dict(sim_evaluated=False, sim_contact_steps=-1, sim_collision_free=F
                  sim_diverged=False, sim_seconds=math.nan)
 
 
-def brute_force(site, row, steps, check, points) -> dict:
+def brute_force(site, row, steps, check, points, clearance) -> dict:
     """The shortest ok tf of a geometric grid over tf for the case's path (each a whole
     `plan_cycle` with `tf=`: the same path from the same seed, planned and judged)."""
     m = jaxdp.Maneuver(jnp.asarray(row["q_pick"]), jnp.asarray(row["q_drop"]),
@@ -118,7 +119,8 @@ def brute_force(site, row, steps, check, points) -> dict:
     grid = np.geomspace(1.02 * bang, row["tf_s"], points)
     tried = []
     for tf in grid:
-        move, reason, _, _ = plan_case(site, row["pick"], row["drop"], steps, check, tf=float(tf))
+        move, reason, _, _ = plan_case(site, row["pick"], row["drop"], steps, check, tf=float(tf),
+                                       clearance=clearance)
         tried.append(dict(tf_s=float(tf), ok=bool(move is not None and move.ok), reason=reason,
                           residual_sway_deg=None if move is None else move.residual_sway_deg,
                           min_clearance_m=None if move is None else move.min_clearance_m,
@@ -141,7 +143,8 @@ def run_site(name, site, args, check, sim_models):
     for i in range(args.n):
         pick, drop = cases.pick[i], cases.drop[i]
         t0 = time.perf_counter()
-        move, reason, detail, path_s = plan_case(site, pick, drop, args.steps, check)
+        move, reason, detail, path_s = plan_case(site, pick, drop, args.steps, check,
+                                                 clearance=args.clearance)
         seconds = time.perf_counter() - t0  # the whole plan_cycle: poses, path, plan, judgement
         row = dict(case=i, pick=pick.tolist(), drop=drop.tolist(), reason=reason, detail=detail,
                    path_seconds=path_s, ok=False, finite=False, collision_free=False,
@@ -181,7 +184,7 @@ def run_site(name, site, args, check, sim_models):
     brute = []
     for row in [r for r in rows if np.isfinite(r["tf_s"])][:args.brute_force_n]:
         C.log(f"  {name} case {row['case']}: brute force over tf ({args.grid} points)")
-        brute.append(brute_force(site, row, args.steps, check, args.grid))
+        brute.append(brute_force(site, row, args.steps, check, args.grid, args.clearance))
     return dict(site=name, stake_height_m=float(site.load_space.stake_height), summary=summary,
                 rows=rows, brute_force=brute)
 
@@ -223,7 +226,13 @@ def main():
     ap.add_argument("--tf-cap", type=float, default=20.0,
                     help="the check's RK4 steps are at most 1 ms for moves up to this tf [s]")
     ap.add_argument("--evaluate", choices=["mujoco"], default=None)
+    ap.add_argument("--clearance", type=float, default=CLEARANCE,
+                    help=f"the clearance every body keeps [m] (default {CLEARANCE})")
+    ap.add_argument("--tag", default="",
+                    help="output name suffix: results/cycle_study_TAG.json and .md")
     args = ap.parse_args()
+    if not args.clearance >= 0:
+        ap.error(f"--clearance must be >= 0 m, got {args.clearance}")
     machine = C.machine()
     C.log("machine:", machine["cpu"], "| jax", machine["jax"], machine["backend"])
     check = Check.with_step(1e-3, args.tf_cap, args.steps)  # one judgement for every case
@@ -231,10 +240,10 @@ def main():
     # warm-up: the documented example planned twice compiles the plan and the judgement
     base = jaxdp.default_site()
     t0 = time.perf_counter()
-    first, *_ = plan_case(base, B_PICK, B_DROP, args.steps, check)
+    first, *_ = plan_case(base, B_PICK, B_DROP, args.steps, check, clearance=args.clearance)
     quintic_reference_deg(first, check)
     warm_first = time.perf_counter() - t0
-    second, *_ = plan_case(base, B_PICK, B_DROP, args.steps, check)
+    second, *_ = plan_case(base, B_PICK, B_DROP, args.steps, check, clearance=args.clearance)
     compile_seconds = dict(first_move_seconds=warm_first, first_plan_seconds=first.plan_seconds,
                            second_plan_seconds=second.plan_seconds,
                            compile_seconds=first.plan_seconds - second.plan_seconds)
@@ -259,13 +268,14 @@ def main():
     total = time.perf_counter() - t_start
     table = _table(results, machine, args, compile_seconds, total)
     print(table)
-    C.write_json("cycle_study.json", dict(
+    name = "cycle_study" + (f"_{args.tag}" if args.tag else "")
+    C.write_json(f"{name}.json", dict(
         question=__doc__.splitlines()[0], machine=machine, n=args.n, seed=args.seed,
         steps=args.steps, brute_force_n=args.brute_force_n, grid=args.grid,
-        tf_cap_s=args.tf_cap, clearance_m=CLEARANCE, evaluate=args.evaluate,
+        tf_cap_s=args.tf_cap, clearance_m=args.clearance, evaluate=args.evaluate,
         check=check._asdict(), failure_reasons=list(FAILURE_REASONS),
         warm_up=compile_seconds, sim_warm_up=sim_models, total_seconds=total, sites=results))
-    C.write_text("cycle_study.md", table)
+    C.write_text(f"{name}.md", table)
 
 
 def _f(v, fmt):
@@ -282,9 +292,11 @@ def _table(results, machine, args, warm, total) -> str:
         "",
         f"`python experiments/cycle_study.py --n {args.n} --seed {args.seed} --steps "
         f"{args.steps} --brute-force-n {args.brute_force_n} --grid {args.grid}"
-        + (f" --evaluate {args.evaluate}" if args.evaluate else "") + "`: "
+        + (f" --evaluate {args.evaluate}" if args.evaluate else "")
+        + (f" --clearance {args.clearance:g}" if args.clearance != CLEARANCE else "")
+        + (f" --tag {args.tag}" if args.tag else "") + "`: "
         f"{args.n} random cases a site (`random_cycles`, seed {args.seed}), N = {args.steps}, "
-        f"{int(CLEARANCE * 100)} cm clearance, 495 kg, float64; the brute-force grid on the "
+        f"{args.clearance * 100:g} cm clearance, 495 kg, float64; the brute-force grid on the "
         f"first {args.brute_force_n} cases with a path of each site, {args.grid} tf each. "
         f"Machine: {machine['cpu']} (jax {machine['jax']}, {machine['backend']}). "
         f"{total:.0f} s in all after the warm-up.",

@@ -130,11 +130,31 @@ def test_vmap_over_tf_equals_a_loop_and_the_plan_differentiates_in_tf():
     np.testing.assert_allclose(tangent, fd, rtol=1e-4)
 
 
+def test_early_stop_skips_only_updates_past_convergence(tight):
+    m, _, c = tight  # the default: stopped once an update converged
+    every = plan_constrained(m, P, CONFIG, al=ALConfig(early_stop=False))
+    al = ALConfig()
+    assert bool(c.plan.converged) and bool(every.plan.converged)
+    assert int(c.plan.iterations) < int(every.plan.iterations) <= al.outer * al.inner
+    # after the stop the updates left everything as it was: the cost history repeats the
+    # converged update's, which is within the planner's tol of the update before it
+    cost = np.asarray(c.plan.cost)
+    k = int(np.argmax(cost == cost[-1]))  # the converged update
+    assert 1 <= k < al.outer - 1 and np.all(cost[k:] == cost[k])
+    assert abs(cost[k] - cost[k - 1]) <= CONFIG.tol * abs(cost[k])
+    # the same answer to the loop's tolerances: the limits met, the plan and its cost close
+    assert bool(c.feasible) and bool(every.feasible)
+    np.testing.assert_allclose(c.plan.us, every.plan.us,
+                               atol=1e-3 * float(np.abs(every.plan.us).max()))
+    assert float(every.plan.cost[-1]) == pytest.approx(cost[-1], rel=1e-3)
+
+
 @pytest.mark.parametrize("settings, name", [
     (Constraints(fraction=0.0), "fraction"), (Constraints(fraction=1.5), "fraction"),
     (Constraints(stage=3.0), "stage"), (Constraints(clearance=-0.1), "clearance"),
     (ALConfig(outer=0), "outer"), (ALConfig(inner=0), "inner"), (ALConfig(mu=0.0), "mu"),
     (ALConfig(growth=0.5), "growth"), (ALConfig(tol=-1.0), "tol"),
+    (ALConfig(early_stop="yes"), "early_stop"),
 ])
 def test_bad_settings_name_the_field(settings, name):
     with pytest.raises(jaxdp.SettingError) as e:
@@ -261,12 +281,16 @@ def test_the_joint_ranges_hold_where_the_free_plan_leaves_them(tf, sway):
     assert bool(c.feasible) and float(c.max_violation) <= 1e-3
     # at every step within the range, and between the steps too (the joints' exact extremes),
     # with nothing past it at all: its goal on the end, the plan holds it 1e-6 of the
-    # half-span (1.25 um) inside at every step after the first
+    # half-span (1.25 um) inside at every constrained step after the first (x_1 .. x_N-1;
+    # x_N, the goal, within the range), less the loop's residual, which its early stop
+    # leaves below that margin
     q = np.asarray(c.plan.xs)[:, 0:8:2]
     lo, hi = np.asarray(P.joint_lower), np.asarray(P.joint_upper)
     assert np.all(q >= lo) and np.all(q <= hi)
     assert np.all(np.asarray(joint_range_use(c.plan.xs, c.plan.us, c.plan.h, P)) <= 0)
-    assert np.all(q[1:, 3] >= 0.9e-6 * _HALF_SPAN[3])
+    residual = float(c.max_violation)
+    assert residual <= 1e-6
+    assert np.all(q[1:-1, 3] >= (1e-6 - residual) * _HALF_SPAN[3] * (1 - 1e-6))
     # and reaches the goal all the same, to within that hair
     assert abs(q[-1, 3] - _AT_THE_END[3]) <= 1e-6 * _HALF_SPAN[3] * (1 + 1e-3)
     # the free plan's joints are infeasible by these constraints

@@ -13,6 +13,7 @@ command's table and summary too), and a bad tolerance is refused before any work
 
 import csv
 import json
+import math
 import os
 
 import numpy as np
@@ -484,6 +485,35 @@ def test_waypoint_tol_reaches_each_case_as_plan_cycles(monkeypatch):
     ids = {CB._fingerprint(plain._replace(**tols)) for tols in (
         {}, {"waypoint_tol": WAYPOINT_TOL}, {"waypoint_tol": 0.02}, {"path_tol": WAYPOINT_TOL})}
     assert len(ids) == 4
+
+
+def test_each_case_keeps_its_via_point_error(monkeypatch):
+    """plan_cycles(waypoint_tol=) keeps each move's waypoint_error beside its other figures
+    (the moves stand-ins carrying known errors: the waypoint-timed plan itself is tested in
+    tests/test_cycle_move.py), and its summary takes their statistics; without waypoint_tol
+    the errors are NaN and the summary has no such key."""
+    given = []
+
+    def move(site, pick, drop, params, s, route, check, say, start):
+        blank = dict.fromkeys(CM.CycleMove._fields)
+        return CM.CycleMove(**{**blank, **dict(
+            ok=True, finite=True, collision_free=True, feasible=True, min_clearance_m=0.1,
+            tf=5.0, residual_sway_deg=1e-3, path_deviation=0.05,
+            waypoint_error=(given.append(0.001 * (len(given) + 4)) or given[-1])
+            if s.waypoint_tol is not None else math.nan,
+            plan_seconds=0.1, reasons=())})
+
+    monkeypatch.setattr(CB, "_plan_route", move)
+    cases = CB.random_cycles(3, SEED, SITE)
+    batch = CB.plan_cycles(cases, SITE, P, steps=N, waypoint_tol=WAYPOINT_TOL)
+    planned = np.isfinite(batch.plan_seconds)
+    assert planned.sum() == len(given) >= 2
+    np.testing.assert_array_equal(batch.waypoint_error[planned], given)
+    assert np.isnan(batch.waypoint_error[~planned]).all()
+    assert batch.summary["all_waypoint_error"]["worst"] == max(given)
+    assert batch.summary["ok_waypoint_error"]["p50"] == pytest.approx(np.median(given))
+    plain = CB.plan_cycles(cases, SITE, P, steps=N)
+    assert np.isnan(plain.waypoint_error).all() and "all_waypoint_error" not in plain.summary
 
 
 def test_the_command_hands_waypoint_tol_to_every_move(tmp_path, monkeypatch, capsys):

@@ -43,7 +43,8 @@ CHUNK_FOLDER = "cycle_chunks"
 #: The columns of cycles.csv, one row per case.
 COLUMNS = ("case", "ok", "reason", "pick_x_m", "pick_y_m", "pick_z_m", "drop_x_m", "drop_y_m",
            "drop_z_m", "tf_s", "min_clearance_m", "residual_sway_deg", "path_deviation",
-           "collision_free", "feasible", "plan_seconds", "path_seconds", "seconds")
+           "waypoint_error", "collision_free", "feasible", "plan_seconds", "path_seconds",
+           "seconds")
 
 #: The columns --evaluate adds to cycles.csv: the plan executed in MuJoCo.
 SIM_COLUMNS = ("sim_evaluated", "sim_contact_steps", "sim_collision_free",
@@ -197,7 +198,8 @@ def _rows(batch):
     for i in range(batch.ok.size):
         yield [i, int(batch.ok[i]), batch.reason[i], *batch.cases.pick[i], *batch.cases.drop[i],
                batch.tf[i], batch.min_clearance_m[i], batch.residual_sway_deg[i],
-               batch.path_deviation[i], int(batch.collision_free[i]), int(batch.feasible[i]),
+               batch.path_deviation[i], batch.waypoint_error[i], int(batch.collision_free[i]),
+               int(batch.feasible[i]),
                batch.plan_seconds[i], batch.path_seconds[i],
                batch.seconds[i]] + ([] if sim is None else [
             int(sim.evaluated[i]), int(sim.contact_steps[i]), int(sim.collision_free[i]),
@@ -214,7 +216,8 @@ def write_cycle_files(outdir: str, batch, summary: dict) -> dict:
     os.makedirs(outdir, exist_ok=True)
     arrays = {k: np.asarray(getattr(batch, k)) for k in (
         "ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
-        "residual_sway_deg", "path_deviation", "plan_seconds", "path_seconds", "seconds",
+        "residual_sway_deg", "path_deviation", "waypoint_error", "plan_seconds", "path_seconds",
+        "seconds",
         "reason", "detail")}
     if batch.simulation is not None:
         arrays.update({f"sim_{k}": np.asarray(v) for k, v in batch.simulation._asdict().items()})
@@ -251,7 +254,10 @@ def format_cycles_table(s: dict) -> str:
         for key, name, spec in (("tf_s", "tf [s]", ".3g"),
                                 ("min_clearance_m", "min clearance [m]", ".3g"),
                                 ("residual_sway_deg", "residual sway [deg]", ".2g"),
-                                ("path_deviation", "path deviation [rad, m]", ".3g")):
+                                ("path_deviation", "path deviation [rad, m]", ".3g"),
+                                ("waypoint_error", "via-point error [rad, m]", ".3g")):
+            if prefix + key not in s:  # via-point errors: only with --waypoint-tol
+                continue
             v = s[prefix + key]
             lines.append(f"    {name:<24}" + "".join(f"{fmt(v[k], spec):>10}"
                                                        for k in ("p50", "p95", "worst")))

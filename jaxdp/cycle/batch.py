@@ -167,6 +167,10 @@ class CycleBatch(NamedTuple):
         ``path_tol`` or ``waypoint_tol`` or neither), NaN where a case has no plan, shape (n,);
         None only in a batch built without it (`summarize_cycles` then leaves out its
         statistics).
+      waypoint_error: with ``waypoint_tol``, the largest joint error at the global path's
+        interior via-points (`CycleMove.waypoint_error` [rad, m]), NaN where a case has no
+        plan or the batch was planned without ``waypoint_tol``, shape (n,); None only in a
+        batch built without it.
     """
 
     cases: CycleCases
@@ -185,6 +189,7 @@ class CycleBatch(NamedTuple):
     summary: dict
     simulation: CycleSimulation | None = None
     path_deviation: np.ndarray | None = None
+    waypoint_error: np.ndarray | None = None
 
 
 def random_cycles(n: int, seed: int, site: Site, params: CraneParams = CraneParams(),
@@ -408,14 +413,15 @@ def plan_cycles(
 
 
 #: The version of what a chunk of `plan_cycles` holds (part of the run's identity): cycles-2
-#: adds each plan's path_deviation, so chunks of cycles-1 are another run's and planned again.
-_RECORD = "cycles-2"
+#: adds each plan's path_deviation, cycles-3 its waypoint_error, so older chunks are another
+#: run's and planned again.
+_RECORD = "cycles-3"
 
 #: The per-case arrays of the plans' stage, with their value where a case has no plan.
 _PLANNED = {"ok": False, "finite": False, "collision_free": False, "feasible": False,
             "min_clearance_m": math.nan, "tf": math.nan, "residual_sway_deg": math.nan,
-            "path_deviation": math.nan, "plan_seconds": math.nan, "seconds": math.nan,
-            "reason": "", "detail": ""}
+            "path_deviation": math.nan, "waypoint_error": math.nan, "plan_seconds": math.nan,
+            "seconds": math.nan, "reason": "", "detail": ""}
 
 #: The per-case arrays of the execution in MuJoCo, with their value where a case is not run.
 _SIMULATED = {"sim_evaluated": False, "sim_contact_steps": -1, "sim_collision_free": False,
@@ -516,7 +522,7 @@ def _plans(cases, routes, index, site, params, s, check, simulate, tell) -> dict
                                params, s, route, check, _quiet, t0)
             row.update({k: getattr(move, k) for k in (
                 "ok", "finite", "collision_free", "feasible", "min_clearance_m", "tf",
-                "residual_sway_deg", "path_deviation", "plan_seconds")})
+                "residual_sway_deg", "path_deviation", "waypoint_error", "plan_seconds")})
             row.update(seconds=row["seconds"] + time.perf_counter() - t0,
                        reason=failure_reason(move), detail="; ".join(move.reasons))
             if simulate and move.finite:
@@ -562,7 +568,8 @@ def summarize_cycles(batch: CycleBatch) -> dict:
     """Counts, failures by reason (`FAILURE_REASONS`) and the first 20 failed cases, and
     p50/p95/worst of tf [s] (worst: the longest), min_clearance_m [m] (worst: the least; p95:
     its 5th percentile, which 95 % of the cases keep), residual_sway_deg (the largest) and
-    path_deviation [rad, m] (the largest; left out where the batch has none), over the ok cases
+    path_deviation [rad, m] (the largest; left out where the batch has none) and, planned with
+    waypoint_tol, waypoint_error [rad, m] (the largest), over the ok cases
     (``ok_*``) and over every finite case (``all_*``: a failed plan's figures are not hidden);
     seconds per case. With a `CycleSimulation`, the execution in MuJoCo over the
     cases run (``sim_*``): how many, how many collision-free, with a contact, diverged, ok and
@@ -588,6 +595,9 @@ def summarize_cycles(batch: CycleBatch) -> dict:
         if batch.path_deviation is not None:
             out[prefix + "path_deviation"] = _stats(
                 np.asarray(batch.path_deviation)[keep], np.max)
+        errors = None if batch.waypoint_error is None else np.asarray(batch.waypoint_error)
+        if errors is not None and np.any(np.isfinite(errors)):  # planned with waypoint_tol
+            out[prefix + "waypoint_error"] = _stats(errors[keep], np.max)
     plan = batch.plan_seconds[planned]
     out["seconds_per_case"] = float(np.mean(batch.seconds)) if ok.size else None
     out["plan_seconds_first"] = float(plan[0]) if plan.size else None

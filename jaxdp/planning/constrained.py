@@ -35,7 +35,13 @@ Riccati recursion of `jaxdp.planning.lq.riccati`: the Gauss-Newton terms of the 
 constraints, and of those met within `ALConfig.tol` of their bound, give Q_k, R_k, S_k, y_k,
 z_k) and a line search over closed-loop forward passes on the true L;
 then lambda <- max(0, lambda + mu g) and mu <- `growth` mu. Every loop is a `lax.scan` of fixed
-length, so the planner vmaps over maneuvers and differentiates in tf like the others.
+length, so the planner vmaps over maneuvers and differentiates in tf like the others. Work
+that cannot change the answer is skipped (`lax.cond`; under vmap both branches run, so a
+batch gains nothing but keeps the same answers): after a pass whose line search found no
+descent, the update's remaining passes (each would repeat it exactly); and with
+`ALConfig.early_stop`, every update after the first whose cost changed by at most the
+planner's tol with every constraint met within tol^2 (the margin of a range's end held at a
+start or goal).
 
 Timed waypoints (`Waypoints`, the follow-up planners' waypoint-timed variant): at chosen
 steps k the joints q(x_k) must lie within `tol` of given poses q_k*, as the inequalities
@@ -149,6 +155,9 @@ class ALConfig(NamedTuple):
       tol: the largest violation g (a fraction of a limit) still counted as met, >= 0 and
         below `Constraints.fraction`; the limits and the joint ranges are held this far
         inside themselves, so that within it they are met exactly.
+      early_stop: stop the updates once one has converged (its eq. 27 cost within the
+        planner's tol of the update before, every constraint met within tol^2, the margin a
+        joint range keeps at a start or goal on its end); False runs all `outer` of them.
     """
 
     outer: int = 14
@@ -156,6 +165,7 @@ class ALConfig(NamedTuple):
     mu: float = 1.0
     growth: float = 4.0
     tol: float = 1e-3
+    early_stop: bool = True
 
     def validate(self) -> ALConfig:
         """Raise `SettingError` naming the field out of its range; return self."""
@@ -164,6 +174,7 @@ class ALConfig(NamedTuple):
         validation.number("mu", self.mu, above=0)
         validation.number("growth", self.growth, at_least=1)
         validation.number("tol", self.tol, at_least=0)
+        validation.choice("early_stop", self.early_stop, (True, False))
         return self
 
 
@@ -274,8 +285,9 @@ class ConstrainedPlan(NamedTuple):
 
     Attributes:
       plan: the `Plan` (its `cost` the augmented Lagrangian's eq. 27 part after each outer
-        update, `converged` that the last update changed the multipliers' objective by at
-        most the planner's tol and every constraint is met).
+        update, repeated after an early stop; `iterations` the Gauss-Newton passes computed;
+        `converged` that the last update changed the multipliers' objective by at most the
+        planner's tol and every constraint is met).
       max_violation: the largest g over every step of the final plan, the limits and the
         ranges as held (`ALConfig.tol` inside themselves; <= 0 where all hold).
       feasible: max_violation <= `ALConfig.tol`: the actuator limits and the joint ranges
@@ -370,8 +382,8 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
                          guess=None, site: Site | None = None,
                          waypoints: Waypoints | None = None,
                          corridor: Corridor | None = None):
-    """AL-iLQR on `model` (the module docstring). Returns (us, xs, cost per outer update,
-    multipliers, max violation, converged)."""
+    """AL-iLQR on `model` (the module docstring). Returns (us, xs, cost per outer update
+    (repeated once stopped), multipliers, max violation, converged, passes taken)."""
     x_goal, scale = model.goal, model.scale
     s2 = jnp.ones_like(x_goal) if scale is None else scale**2
     w = _effort_weight(h, config)
@@ -411,8 +423,8 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
         return eq27(xs, us) + jax.vmap(_al_terms, in_axes=(0, 0, None))(
             g_all(xs, us), lam, mu).sum()
 
-    def gauss_newton(carry, _):
-        xs, us, lam, mu = carry
+    def pass_(xs, us, lam, mu):
+        """One Gauss-Newton pass with its line search: (xs, us, accepted)."""
         A, B = jax.vmap(model.jacobians)(xs[:-1], us)
         g = g_all(xs, us)
         gx, gu = jax.vmap(jax.jacfwd(g_of, argnums=(0, 1)))(xs[:-1], us, *per_step)
@@ -452,23 +464,43 @@ def optimize_constrained(model: models.PlanningModel, ubar, h, params: CranePara
         accept = Ls[best] < lagrangian(xs, us, lam, mu)
         xs = jnp.where(accept, trial_xs[best], xs)
         us = jnp.where(accept, trial_us[best], us)
-        return (xs, us, lam, mu), None
+        return xs, us, accept
+
+    def gauss_newton(carry, _):
+        # after a pass without descent the next would repeat it exactly: skipped
+        xs, us, lam, mu, stalled, passes = carry
+        xs, us, accept = jax.lax.cond(stalled, lambda: (xs, us, jnp.array(False)),
+                                      lambda: pass_(xs, us, lam, mu))
+        return (xs, us, lam, mu, stalled | ~accept, passes + ~stalled), None
+
+    def update(carry):
+        xs, us, lam, mu, _, cost_before, passes = carry
+        (xs, us, lam, mu, _, passes), _ = jax.lax.scan(
+            gauss_newton, (xs, us, lam, mu, jnp.array(False), passes), None, length=al.inner)
+        g = g_all(xs, us)
+        cost = eq27(xs, us)
+        worst = jnp.max(g, initial=-jnp.inf)
+        # converged: the cost settled since the update before, every constraint met within
+        # tol^2, the margin a range keeps at a start or goal on its end (within tol it could
+        # pass that end; the loop run on drives its residual to about 1e-9)
+        done = ((jnp.abs(cost - cost_before) <= config.tol * jnp.abs(cost))
+                & (worst <= al.tol**2))
+        return (xs, us, jnp.maximum(0.0, lam + mu * g), mu * al.growth, done, cost, passes)
 
     def outer(carry, _):
-        xs, us, lam, mu = carry
-        (xs, us, lam, mu), _ = jax.lax.scan(gauss_newton, (xs, us, lam, mu), None,
-                                            length=al.inner)
-        g = g_all(xs, us)
-        lam = jnp.maximum(0.0, lam + mu * g)
-        return (xs, us, lam, mu * al.growth), (eq27(xs, us), jnp.max(g, initial=-jnp.inf))
+        stop = carry[4] if al.early_stop else jnp.array(False)
+        carry = jax.lax.cond(stop, lambda c: c, update, carry)
+        return carry, carry[5]
 
     lam0 = jnp.zeros((us0.shape[0], m), x_goal.dtype)
-    init = (xs0, us0, lam0, jnp.asarray(al.mu, x_goal.dtype))
-    (xs, us, lam, _), (cost, violation) = jax.lax.scan(outer, init, None, length=al.outer)
+    # the first update is never converged: its "cost before" is NaN
+    init = (xs0, us0, lam0, jnp.asarray(al.mu, x_goal.dtype), jnp.array(False),
+            jnp.full((), jnp.nan, x_goal.dtype), jnp.array(0))
+    (xs, us, lam, _, settled, _, passes), cost = jax.lax.scan(outer, init, None,
+                                                              length=al.outer)
     worst = jnp.max(g_all(xs, us), initial=-jnp.inf)
-    settled = jnp.abs(cost[-1] - cost[-2]) <= config.tol * jnp.abs(cost[-1]) \
-        if al.outer > 1 else jnp.array(True)
-    return us, xs, cost, lam, worst, settled & (worst <= al.tol)
+    settled = settled if al.outer > 1 else jnp.array(True)
+    return us, xs, cost, lam, worst, settled & (worst <= al.tol), passes
 
 
 def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConfig,
@@ -489,15 +521,14 @@ def _plan_constrained_impl(m: Maneuver, params: CraneParams, config: PlannerConf
         model = models.ensemble(x0, x_goal, h, sample_params,
                                 jnp.asarray(samples.weights, x0.dtype), config.discretization,
                                 config.substeps, config.unroll)
-    us, xs, cost, lam, worst, converged = optimize_constrained(model, ubar, h, params, config,
-                                                               constraints, al, site=site,
-                                                               waypoints=waypoints,
-                                                               corridor=corridor)
+    us, xs, cost, lam, worst, converged, passes = optimize_constrained(
+        model, ubar, h, params, config, constraints, al, site=site, waypoints=waypoints,
+        corridor=corridor)
     xs = single.simulate(us)  # the plan on `params`, as for any plan
     err = jnp.linalg.norm(xs[-1] - x_goal)
     finite = jnp.all(jnp.isfinite(us)) & jnp.all(jnp.isfinite(xs))
     plan = Plan(us, xs, ubar, single.simulate(ubar), h, cost, jnp.full_like(cost, err),
-                jnp.asarray(al.outer * al.inner), converged, finite,
+                passes, converged, finite,
                 physically_valid(m, params))
     return ConstrainedPlan(plan, worst, worst <= al.tol, lam)
 
