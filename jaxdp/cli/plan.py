@@ -335,7 +335,6 @@ def plan_summary(name, m, params, config, custom, bounds=None, cache=None, sampl
         from ..search.balance import BALANCED_AL as al
         from ..search.balance import plan_balanced
 
-
         def plan():
             make = lambda s: plan_constrained(m, params, config, al=al, samples=s)
             if samples is None:
