@@ -23,7 +23,8 @@ constrained plan apart, with the compilation excluded (a warm-up move planned tw
 its compilation is reported apart). For the first `--brute-force-n` cases of each site that
 have a path: a brute-force minimum over tf for the same path (a geometric grid of `--grid`
 tf from just above the straight move's bang-bang bound to the path's timing, each a whole
-`plan_cycle` with `tf=`, planned and judged; the shortest ok), against the path's timing.
+`plan_cycle` with `tf=`, planned and judged; the shortest ok), against the path's timing
+and against `jaxdp.cycle.shortest_cycle` (the library's bisection for the shortest ok move).
 With `--evaluate mujoco` each finite plan is also executed on the site in C MuJoCo
 (`jaxdp.simulator.simulate_on_site`, servo-aware 60 Hz command): contacts, least clearance,
 residual sway.
@@ -53,6 +54,7 @@ from jaxdp.cycle import (  # noqa: E402
     NoPathError,
     PathConfig,
     random_cycles,
+    shortest_cycle,
     summarize_cycles,
 )
 from jaxdp.cycle.batch import failure_reason  # noqa: E402
@@ -130,11 +132,20 @@ def brute_force(site, row, steps, check, points, clearance) -> dict:
     best = min(ok) if ok else math.nan
     # an ok tf below one not ok: the verdict is not monotone in tf on this grid
     monotone = all(t["ok"] for t in tried if ok and t["tf_s"] >= best)
+    # the library's own search for the shortest ok move (bisection from the path's timing)
+    t0 = time.perf_counter()
+    short = shortest_cycle(site, row["pick"], row["drop"], P, clearance=clearance,
+                                       steps=steps)
+    shortest = dict(found=bool(short.found), tf_min_s=float(short.tf_min),
+                    tf_below_s=float(short.tf_below), plans=len(short.tried_tf),
+                    seconds=time.perf_counter() - t0)
+    C.log(f"    shortest_cycle: tf_min {short.tf_min:.3f} s ({len(short.tried_tf)} plans)")
     return dict(case=row["case"], path_tf_s=row["tf_s"], path_ok=row["ok"], bang_bang_s=bang,
                 grid_points=points, grid_min_ok_tf_s=best,
                 path_tf_over_grid_min=row["tf_s"] / best if ok else math.nan,
                 grid_step_ratio=float(grid[1] / grid[0]) if points > 1 else math.nan,
-                ok_above_min_all=monotone, tried=tried)
+                ok_above_min_all=monotone, tried=tried, shortest_cycle=shortest,
+                shortest_over_grid_min=shortest["tf_min_s"] / best if ok else math.nan)
 
 
 def run_site(name, site, args, check, sim_models):
@@ -338,8 +349,8 @@ def _table(results, machine, args, warm, total) -> str:
         "",
         "| site | case | the path's tf [s] | ok at it | shortest ok on the grid [s] | path tf "
         "/ grid minimum | bang-bang bound [s] | grid step | ok at every tf above the "
-        "minimum |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "minimum | `shortest_cycle` tf [s] (plans) | `shortest_cycle` / grid minimum |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         for b in r["brute_force"]:
@@ -348,7 +359,9 @@ def _table(results, machine, args, warm, total) -> str:
                 f"{'yes' if b['path_ok'] else 'no'} | {_f(b['grid_min_ok_tf_s'], '.2f')} | "
                 f"{_f(b['path_tf_over_grid_min'], '.2f')} | {b['bang_bang_s']:.2f} | "
                 f"× {_f(b['grid_step_ratio'], '.3f')} | "
-                f"{'yes' if b['ok_above_min_all'] else 'no'} |")
+                f"{'yes' if b['ok_above_min_all'] else 'no'} | "
+                f"{_f(b['shortest_cycle']['tf_min_s'], '.2f')} "
+                f"({b['shortest_cycle']['plans']}) | {_f(b['shortest_over_grid_min'], '.2f')} |")
     if args.evaluate:
         lines += ["", "| site | executed | collision-free in MuJoCo | contact cases | least "
                   "clearance p50 / worst [cm] | residual sway p50 / p95 / worst [deg] | "
