@@ -27,20 +27,12 @@ import _common as C
 
 jax, jnp, np, jaxdp = C.jax, C.jnp, C.np, C.jaxdp
 
+from cycle_study import B_DROP, B_PICK, CLEARANCE, sites  # noqa: E402  (its sites, warm-up)
+
 from jaxdp.cycle import NoPathError, random_cycles  # noqa: E402
 from jaxdp.metrics import Check  # noqa: E402
 from jaxdp.planning.constrained import ALConfig  # noqa: E402
 from jaxdp.validation import SettingError  # noqa: E402
-
-CLEARANCE = 0.05
-B_PICK, B_DROP = [4.24, 0.0, 1.72], [4.13, 4.13, -0.2]  # the documented example (warm-up)
-
-
-def sites():
-    """(name, site): the default site and cycle_study.py's tall stake row."""
-    base = jaxdp.default_site()
-    tall = base._replace(load_space=base.load_space._replace(stake_height=np.float64(3.2)))
-    return [("default", base), ("tall stake row", tall)]
 
 
 def run(mode_al, site, cases, steps, check):

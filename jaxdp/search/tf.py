@@ -643,12 +643,13 @@ def _search(m, params, config, settings, check, form="samples"):
             s_g, opt_state, left, right = st.s, st.opt_state, st.left, st.right
             n_grad, grad_next, stall = st.n_grad, false, st.stall
         # the true constraints' slopes at this probe; a joint range has no smooth surrogate
-        # (NaN: the polish takes no Newton step from it)
+        # (NaN: the polish assumes the joint rates' scaling for it)
         slope = jnp.concatenate([dg, jnp.full((len(JOINT_RANGE_NAMES),), jnp.nan, dg.dtype)])
         s_p, step, last = _polish_step(st, t, feas, slope, settings, log_lo, log_hi)
         n_polish = st.n_polish + ~in_grad
         phase = jnp.where(grad_next, 0, 1)
-        done = closed | (top & ~have_hi) | (n_polish >= P + K - n_grad)
+        # (the probe budget, iterations + polish_steps in all, is the loop's own bound)
+        done = closed | (top & ~have_hi)
         return st._replace(
             k=st.k + 1, s=jnp.where(grad_next, s_g, s_p), phase=phase, n_grad=n_grad,
             n_polish=n_polish, opt_state=opt_state, left=left, right=right,
